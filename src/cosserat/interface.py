@@ -1,0 +1,182 @@
+"""Wall conditions from the DEM interface laws A, B, C (seed paper §5, eqs 7–9; note §4.3–4.4).
+
+The laws are ratios of wall quantities, as plain numbers or callables of R_n (this package
+does not depend on the DEM or the bridge)::
+
+    A = omega d50 / u      (wall rotation over slip; eq 7: A = 0.5 R_n)
+    B = u / U              (slip over box displacement; eq 8: B = 1 - R_n)
+    C = t' d50 / m'        (wall shear force over wall moment; eq 9: C = 1 / R_n)
+
+Three wall modes (CLI ``--bc``):
+
+``fixed``      very rough wall (``R_n >= R_crit = 0.75``): ``u = v = omega = 0``.
+``kinematic``  ``u_w = B U`` and ``omega_w = A u_w / d50`` (both Dirichlet, ratios of totals).
+``static``     ``u_w = B U`` and the wall couple ``mu = c' t`` with ``c' = couple_sign * d50 / C``
+               (``couple_sign = -1``, open assumption A4: the wall couple and wall shear traction
+               act in opposite senses on the body, so the wall drives the rotation above the
+               macro-rotation); ``omega_w`` is free.  ``C = inf`` (``R_n = 0``) or ``R_n < R_min``
+               gives the couple-free wall ``c' = 0``.
+
+The mode is resolved once per run: ``fixed`` when the law's regime is fully rough (``R_n >=
+R_crit``), otherwise the user's choice.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Callable, Union
+
+from .layer import WallBC
+
+Law = Union[float, Callable[[float], float]]
+
+MODES = ("fixed", "kinematic", "static")
+
+#: Sign convention recorded with every result.
+SIGN_CONVENTION = ("omega clockwise positive (x right, y up); tau = sigma_xy at the wall > 0 when "
+                   "the box moves in +x; t = -tau and mu are the shear traction and couple of the "
+                   "wall on the sand; static wall: mu = couple_sign * (d50/C) * t")
+
+
+def _paper_A(Rn):
+    return 0.5 * Rn
+
+
+def _paper_B(Rn):
+    return 1.0 - Rn
+
+
+def _paper_C(Rn):
+    return math.inf if Rn == 0 else 1.0 / Rn
+
+
+@dataclass(frozen=True)
+class WallLaws:
+    """A, B, C as numbers or callables of R_n, with the critical roughness (fully rough above)."""
+
+    A: Law = _paper_A
+    B: Law = _paper_B
+    C: Law = _paper_C
+    Rn_crit: float = 0.75
+    source: str = "paper eqs 7-9 (A = 0.5 Rn, B = 1 - Rn, C = 1/Rn)"
+
+    @classmethod
+    def paper(cls) -> "WallLaws":
+        """The seed paper's eqs 7–9, valid for 0 <= R_n < 0.75."""
+        return cls()
+
+    def evaluate(self, Rn: float) -> dict:
+        """``{"Rn", "A", "B", "C", "regime"}`` at R_n (regime ``interface`` | ``fully_rough``)."""
+        Rn = _check_rn(Rn)
+        ev = lambda f: float(f(Rn)) if callable(f) else float(f)  # noqa: E731
+        return {"Rn": Rn, "A": ev(self.A), "B": ev(self.B), "C": ev(self.C),
+                "regime": "fully_rough" if Rn >= self.Rn_crit else "interface"}
+
+
+def _check_rn(Rn) -> float:
+    try:
+        Rn = float(Rn)
+    except (TypeError, ValueError):
+        raise ValueError(f"R_n={Rn!r} is not a number; valid: R_n >= 0") from None
+    if not math.isfinite(Rn) or Rn < 0:
+        raise ValueError(f"R_n={Rn} is invalid: the normalized roughness must be finite and >= 0")
+    return Rn
+
+
+@dataclass(frozen=True)
+class WallCondition:
+    """The resolved wall condition of one run (recorded in ``result.json``).
+
+    ``mode`` is the mode applied, ``requested`` the user's choice; ``A, B, C`` the law values at
+    ``Rn`` (for ``fixed`` the applied values are u = omega = 0); ``d50`` [m] the grain size
+    of the ratios; ``c_prime`` [m] the static couple coefficient (``mu = c_prime * t``).
+    """
+
+    mode: str
+    requested: str
+    Rn: float
+    A: float
+    B: float
+    C: float
+    d50: float
+    regime: str = "interface"
+    couple_sign: float = -1.0
+    Rn_min: float = 0.01
+    notes: tuple = field(default_factory=tuple)
+
+    @property
+    def c_prime(self) -> float:
+        """Static wall couple coefficient ``couple_sign * d50 / C`` [m] (0 for C = inf or R_n < R_min)."""
+        if self.mode != "static" or not math.isfinite(self.C) or self.Rn < self.Rn_min:
+            return 0.0
+        return self.couple_sign * self.d50 / self.C
+
+    def bc(self) -> WallBC:
+        """The layer's :class:`~cosserat.layer.WallBC` for this condition."""
+        if self.mode == "fixed":
+            return WallBC(ux_coef=0.0, omega="fixed", omega_coef=0.0)
+        if self.mode == "kinematic":
+            return WallBC(ux_coef=self.B, omega="fixed", omega_coef=self.A * self.B / self.d50)
+        return WallBC(ux_coef=self.B, omega="static", c_prime=self.c_prime)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["notes"] = list(self.notes)
+        d["c_prime"] = self.c_prime
+        d["C"] = self.C if math.isfinite(self.C) else None
+        d["applied"] = {"fixed": "u = v = omega = 0",
+                        "kinematic": "u_w = B U, omega_w = A u_w / d50",
+                        "static": "u_w = B U, mu = couple_sign (d50/C) t"}[self.mode]
+        d["sign_convention"] = SIGN_CONVENTION
+        return d
+
+
+def resolve_wall(bc: str, Rn: float, *, A: float | None = None, B: float | None = None,
+                 C: float | None = None, laws: WallLaws | None = None, regime: str | None = None,
+                 d50: float = 0.5e-3, Rn_crit: float = 0.75, couple_sign: float = -1.0,
+                 Rn_min: float = 0.01) -> WallCondition:
+    """Resolve the wall mode and check the law values.
+
+    Give the law values either as numbers (``A``, ``B``, ``C``, optionally ``regime``) or as a
+    :class:`WallLaws` (``laws``; default: the paper's eqs 7–9).  ``R_n >= R_crit`` (or
+    ``regime == "fully_rough"``) gives the ``fixed`` mode whatever ``bc`` asks for.
+    Raises ``ValueError`` with one clear line for invalid input (R_n < 0, B outside [0, 1],
+    A < 0, C <= 0, unknown mode).
+    """
+    if bc not in MODES:
+        raise ValueError(f"wall condition --bc {bc!r} is unknown; valid: {', '.join(MODES)}")
+    Rn = _check_rn(Rn)
+    if A is None and B is None and C is None:
+        laws = laws or WallLaws.paper()
+        ev = laws.evaluate(Rn)
+        A, B, C = ev["A"], ev["B"], ev["C"]
+        regime = regime or ev["regime"]
+    if regime is None:
+        regime = "fully_rough" if Rn >= Rn_crit else "interface"
+    if regime not in ("interface", "fully_rough"):
+        raise ValueError(f"regime={regime!r}; valid: interface, fully_rough")
+    notes = []
+    mode = bc
+    if regime == "fully_rough" and bc != "fixed":
+        mode = "fixed"
+        notes.append(f"R_n = {Rn:g} is in the fully rough regime: the wall is fixed "
+                     f"(u = v = omega = 0) instead of {bc}")
+    A = math.nan if A is None else float(A)
+    B = math.nan if B is None else float(B)
+    C = math.nan if C is None else float(C)
+    if mode in ("kinematic", "static"):
+        if not (math.isfinite(B) and 0.0 <= B <= 1.0):
+            raise ValueError(f"wall law B = {B:g} at R_n = {Rn:g} is outside [0, 1] "
+                             f"(B = slip / box displacement)")
+    if mode == "kinematic" and not (math.isfinite(A) and A >= 0.0):
+        raise ValueError(f"wall law A = {A:g} at R_n = {Rn:g} is invalid: A = omega d50 / u must be >= 0")
+    if mode == "static":
+        if math.isnan(C) or C <= 0:
+            raise ValueError(f"wall law C = {C:g} at R_n = {Rn:g} is invalid: C = t' d50 / m' must be > 0")
+        if Rn < Rn_min and math.isfinite(C):
+            notes.append(f"R_n = {Rn:g} < R_min = {Rn_min:g}: couple-free static wall (d50/C -> 0)")
+    if not (d50 > 0 and math.isfinite(d50)):
+        raise ValueError(f"d50={d50} must be a positive length [m]")
+    return WallCondition(mode=mode, requested=bc, Rn=Rn, A=A, B=B, C=C, d50=float(d50),
+                         regime=regime, couple_sign=float(couple_sign), Rn_min=float(Rn_min),
+                         notes=tuple(notes))

@@ -1,0 +1,195 @@
+"""Numba kernels: friction law, radial return mapping and consistent tangent (note §3.4–3.7).
+
+The only module of ``cosserat`` that uses Numba (``@njit(cache=True)``, no fastmath).  All
+arrays are C-contiguous and point-major: strains/stresses ``(npts, 7)``, tangents
+``(npts, 7, 7)``, scalars per point ``(npts,)``.  7-vector layout and signs as in
+:mod:`cosserat.material` (omega clockwise positive, compression negative, ``p' = -tr(sig)/3``).
+
+Friction law (``code``; parameter vector ``prm``):
+
+* 0 ``elastic``: never yields.
+* 1 ``sand``: ``prm = [sin phi0, sin phip, sin phir, sin phicv, gamma_p, gamma_r, sin psi_max]``;
+  C¹ hardening ``s_phi = s0 + (sp - s0) r (2 - r)``, ``r = g/gamma_p`` up to the peak, then
+  ``s_phi = sr + (sp - sr) exp(-((g - gamma_p)/gamma_r)^2)``; Rowe dilatancy
+  ``s_psi = (s_phi - s_cv)/(1 - s_phi s_cv)`` capped at ``sin psi_max``; ``k = 0``.
+* 2 ``dp``: ``prm = [sin phi, sin psi, k]``, constant.
+* 3 ``j2``: ``prm = [tau0, hs, floor]``; ``s_phi = s_psi = 0``, ``k = max(tau0 + hs g, floor tau0)``.
+
+The per-point factor ``kfac`` scales ``k`` (used for the strength imperfection of note §6c).
+"""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+#: Point flags returned by :func:`return_map`.
+ELASTIC, PLASTIC, APEX, FAILED = 0, 1, 2, -1
+
+
+@numba.njit(cache=True)
+def friction_law(g, code, prm):
+    """Return ``(s_phi, ds_phi, s_psi, ds_psi, k, dk)`` at plastic strain ``g`` (derivatives d/dg)."""
+    if code == 1:
+        s0, sp, sr, scv, gp, gr, smax = prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6]
+        if g <= gp:
+            r = g / gp
+            sphi = s0 + (sp - s0) * r * (2.0 - r)
+            dsphi = 2.0 * (sp - s0) * (1.0 - r) / gp
+        else:
+            z = (g - gp) / gr
+            ex = math.exp(-z * z)
+            sphi = sr + (sp - sr) * ex
+            dsphi = -2.0 * (sp - sr) * z / gr * ex
+        den = 1.0 - sphi * scv
+        spsi = (sphi - scv) / den
+        dspsi = (1.0 - scv * scv) / (den * den) * dsphi
+        if spsi > smax:
+            spsi = smax
+            dspsi = 0.0
+        return sphi, dsphi, spsi, dspsi, 0.0, 0.0
+    elif code == 2:
+        return prm[0], 0.0, prm[1], 0.0, prm[2], 0.0
+    elif code == 3:
+        tau0, hs, fl = prm[0], prm[1], prm[2]
+        k = tau0 + hs * g
+        if k > fl * tau0:
+            return 0.0, 0.0, 0.0, 0.0, k, hs
+        return 0.0, 0.0, 0.0, 0.0, fl * tau0, 0.0
+    return 0.0, 0.0, 0.0, 0.0, 1e300, 0.0
+
+
+@numba.njit(cache=True)
+def eval_law(g, code, prm):
+    """Vectorized :func:`friction_law`: returns a ``(6, n)`` array for the strains ``g`` (n,)."""
+    out = np.empty((6, g.shape[0]))
+    for i in range(g.shape[0]):
+        r = friction_law(g[i], code, prm)
+        for j in range(6):
+            out[j, i] = r[j]
+    return out
+
+
+@numba.njit(cache=True)
+def return_map(eps, eps_n, sig_n, gam_n, kfac, De, Pi, G, K, code, prm, sig, Dt, gam, flag):
+    """Implicit (radial) return mapping with the consistent tangent at all points.
+
+    Inputs: total strain ``eps`` and committed strain ``eps_n`` (npts, 7), committed stress
+    ``sig_n`` (npts, 7), committed plastic strain ``gam_n`` (npts,), strength factor ``kfac``
+    (npts,), the 7x7 ``De`` and ``Pi``, moduli ``G``, ``K``, the law ``code`` and ``prm``.
+    Outputs (written in place): ``sig`` (npts, 7), ``Dt`` (npts, 7, 7) (algorithmic tangent
+    d sig / d eps; De at elastic points), ``gam`` (npts,), ``flag`` (npts,) int: 0 elastic,
+    1 plastic, 2 apex, -1 local failure.  Returns the number of failed points.
+    """
+    npts = eps.shape[0]
+    nfail = 0
+    tr = np.empty(7)
+    s = np.empty(7)
+    nh = np.empty(7)
+    a = np.empty(7)
+    b = np.empty(7)
+    sq2 = math.sqrt(2.0)
+    for p in range(npts):
+        for i in range(7):
+            acc = sig_n[p, i]
+            for j in range(7):
+                acc += De[i, j] * (eps[p, j] - eps_n[p, j])
+            tr[i] = acc
+        ss = 0.0
+        for i in range(7):
+            acc = 0.0
+            for j in range(7):
+                acc += Pi[i, j] * tr[j]
+            s[i] = acc
+            ss += acc * acc
+        tau = math.sqrt(0.5 * ss)
+        pp = -(tr[0] + tr[1] + tr[2]) / 3.0
+        g0 = gam_n[p]
+        kf = kfac[p]
+        sphi, dsphi, spsi, dspsi, k, dk = friction_law(g0, code, prm)
+        k *= kf
+        F = tau - pp * sphi - k
+        if code == 0 or F <= 1e-12 * (tau + abs(pp) + abs(k)):
+            for i in range(7):
+                sig[p, i] = tr[i]
+                for j in range(7):
+                    Dt[p, i, j] = De[i, j]
+            gam[p] = g0
+            flag[p] = ELASTIC
+            continue
+        # local Newton on the plastic multiplier dl (= d gamma_p for the default coefficients)
+        dl = 0.0
+        ok = False
+        apex = False
+        H = G
+        pn = pp
+        for it in range(60):
+            sphi, dsphi, spsi, dspsi, k, dk = friction_law(g0 + dl, code, prm)
+            k *= kf
+            dk *= kf
+            pn = pp + K * dl * spsi
+            f = tau - G * dl - pn * sphi - k
+            H = G + K * sphi * (spsi + dl * dspsi) + pn * dsphi + dk
+            if abs(f) <= 1e-10 * tau and it > 0:
+                ok = True
+                break
+            if not (H > 0.0) or not math.isfinite(f):
+                break
+            dl += f / H
+            if dl < 0.0:
+                dl = 0.0
+            if tau - G * dl <= 0.0:
+                apex = True
+                break
+        if apex:
+            # return to the apex: isotropic part zero (k = 0 sand), only the skew stress survives
+            sk = 0.5 * (tr[3] - tr[4])
+            for i in range(7):
+                sig[p, i] = 0.0
+            sig[p, 3] = sk
+            sig[p, 4] = -sk
+            for i in range(7):
+                for j in range(7):
+                    Dt[p, i, j] = 1e-6 * De[i, j]
+            # skew block stays elastic: 2 Gc on the skew mode
+            gc2 = 0.5 * (De[3, 3] - De[3, 4])
+            Dt[p, 3, 3] += gc2
+            Dt[p, 4, 4] += gc2
+            Dt[p, 3, 4] -= gc2
+            Dt[p, 4, 3] -= gc2
+            gam[p] = g0 + tau / G
+            flag[p] = APEX
+            continue
+        if not ok:
+            for i in range(7):
+                sig[p, i] = tr[i]
+                for j in range(7):
+                    Dt[p, i, j] = De[i, j]
+            gam[p] = g0
+            flag[p] = FAILED
+            nfail += 1
+            continue
+        fac = G * dl / tau
+        for i in range(7):
+            sig[p, i] = tr[i] - fac * s[i]
+        for i in range(3):
+            sig[p, i] -= K * dl * spsi
+        gam[p] = g0 + dl
+        flag[p] = PLASTIC
+        # consistent tangent (note §3.7)
+        inv = 1.0 / (sq2 * tau)
+        for i in range(7):
+            nh[i] = s[i] * inv
+            a[i] = sq2 * G * nh[i]
+            b[i] = a[i]
+        dpsi = K * (spsi + dl * dspsi)
+        dphi = K * sphi
+        for i in range(3):
+            a[i] += dpsi
+            b[i] += dphi
+        c1 = 2.0 * G * G * dl / tau
+        for i in range(7):
+            for j in range(7):
+                Dt[p, i, j] = De[i, j] - c1 * (Pi[i, j] - nh[i] * nh[j]) - a[i] * b[j] / H
+    return nfail
