@@ -1,0 +1,198 @@
+"""Fit the wall laws A, B, C (paper eqs 7-9) from DEM runs, or from the paper's values.
+
+  dembc fit runs/*/stats.json -o laws.json      # your DEM runs (files or run folders)
+  dembc fit --paper -o laws.json                # the paper's own clump values
+
+Prints the fitted laws (coefficients with standard errors, R^2, AIC) beside eqs 7-9
+and a table of the data, the fitted law, the equation and the paper's points at each
+R_n, then writes laws.json atomically (nothing is written on any error).
+
+Forms: A linear|power, B linear|power|hill, C inverse|power; a domain "interface"
+(runs with R_n < --rn-crit, the default) or "all".  The paper's forms are written
+as the laws unless --form picks another, e.g. --form B=hill:all.  AIC compares
+forms fitted to the same points (same domain).
+"""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+HELP = "fit the wall laws A, B, C (eqs 7-9) from stats.json files (or --paper) -> laws.json"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("stats", nargs="*", metavar="STATS",
+                        help="stats.json files or run folders holding one")
+    parser.add_argument("--paper", action="store_true",
+                        help="fit the paper's own clump values (Table 3, section 4.2) instead")
+    parser.add_argument("-o", "--output", default="laws.json",
+                        help="laws file to write (default: laws.json)")
+    parser.add_argument("--rn-crit", type=float, default=0.75, metavar="RN",
+                        help="fully rough threshold: R_n >= RN gives omega = u = v = 0 "
+                             "(default 0.75, the paper's)")
+    parser.add_argument("--form", action="append", default=[], metavar="Q=FORM[:DOMAIN]",
+                        help="primary form of a law, e.g. B=hill:all or C=power "
+                             "(repeat or comma-separate; default: the paper's forms)")
+
+
+def parse_forms(items) -> dict:
+    forms = {}
+    for item in items:
+        for part in filter(None, (s.strip() for s in item.split(","))):
+            q, eq, f = part.partition("=")
+            if not eq or q.strip() not in ("A", "B", "C") or not f.strip():
+                raise ValueError(f"--form {part!r}: expected Q=FORM[:DOMAIN] with Q one of "
+                                 "A, B, C (e.g. B=hill:all)")
+            forms[q.strip()] = f.strip()
+    return forms
+
+
+def run(args) -> int:
+    from bridge import laws as L
+    from bridge.stats import InterfaceStats
+
+    if args.paper and args.stats:
+        raise ValueError("give stats.json files or --paper, not both")
+    if not args.paper and not args.stats:
+        raise ValueError("no runs given: pass stats.json files (e.g. runs/*/stats.json) "
+                         "or --paper")
+    if not (math.isfinite(args.rn_crit) and args.rn_crit > 0):
+        raise ValueError(f"--rn-crit must be > 0, got {args.rn_crit:g}")
+    out = Path(args.output)
+    if out.is_dir():
+        raise ValueError(f"-o {out}: is a folder; give a file name such as {out}/laws.json")
+    forms = parse_forms(args.form)
+
+    if args.paper:
+        laws = L.fit_paper(args.rn_crit, forms)
+        points = L.paper_points("clumps")
+        title = ("the paper's clump values (Table 3, section 4.2.2 slip %, section 4.2.5 C)")
+        labels = None
+    else:
+        runs = []
+        for p in args.stats:
+            path = Path(p)
+            if not path.exists():
+                raise FileNotFoundError(f"{p}: no such file or folder")
+            runs.append(InterfaceStats.read(path))
+        laws = L.fit_laws(runs, args.rn_crit, forms)
+        points = L.points_from_stats(runs, args.rn_crit)
+        title = f"{len(runs)} run(s), model {runs[0].model}"
+        labels = [Path(s.path).parent.name or s.path for s in runs]
+    print(report(laws, points, title, labels))
+    laws.write(out)                 # validated and serialised before anything is written
+    print(f"wrote {out}")
+    return 0
+
+
+# ---- text report ------------------------------------------------------------------
+_EQ = {"A": "eq 7", "B": "eq 8", "C": "eq 9"}
+
+
+def _num(x, fmt="{:.4g}") -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, float) and math.isinf(x):
+        return "inf"
+    if isinstance(x, float) and math.isnan(x):
+        return "-"
+    return fmt.format(x)
+
+
+def _coeffs(law) -> str:
+    return ", ".join(f"{p} = {_num(v)}" + (f" ± {_num(law.stderr.get(p), '{:.2g}')}"
+                                           if law.stderr.get(p) is not None else "")
+                     for p, v in law.params.items())
+
+
+def format_laws(laws) -> str:
+    """The law table: each fitted form beside the paper's equation."""
+    from bridge.laws import Laws
+    paper = Laws.paper()
+    head = (f"{'law':<4} {'form':<20} {'expression':<30} {'coefficients ± s.e.':<38} "
+            f"{'R²':>6} {'AIC':>8} {'ΔAIC':>6} {'n':>3}  R_n range")
+    lines = [head, "-" * len(head)]
+    for q in ("A", "B", "C"):
+        law = laws.law(q)
+        fits = [law, *law.alternatives]
+        best = {}
+        for f in fits:            # AIC is comparable only among fits to the same points
+            if f.aic is not None:
+                key = (f.domain, f.n_points)
+                best[key] = min(best.get(key, math.inf), f.aic)
+        for i, f in enumerate(fits):
+            key = (f.domain, f.n_points)
+            daic = None if f.aic is None or key not in best else f.aic - best[key]
+            name = f"{f.form}{'*' if i == 0 else ''} [{f.domain}]"
+            lines.append(f"{q if i == 0 else '':<4} {name:<20} {f.expression:<30} "
+                         f"{_coeffs(f):<38} {_num(f.r2, '{:.3f}'):>6} "
+                         f"{_num(f.aic, '{:.1f}'):>8} {_num(daic, '{:.1f}'):>6} "
+                         f"{f.n_points:>3}  [{f.Rn_range[0]:g}, {f.Rn_range[1]:g}]")
+        for s in law.skipped:
+            lines.append(f"{'':<4} {s['form'] + ' [' + s['domain'] + ']':<20} not fitted: "
+                         f"{s['reason']}")
+        p = paper.law(q)
+        note = ""
+        if p.form == law.form:
+            (name, pv), = p.params.items()
+            se = law.stderr.get(name)
+            if se:
+                note = (f"{name} = {pv:g}: {(pv - law.params[name]) / se:+.1f} s.e. from the "
+                        f"fit, ratio {pv / law.params[name]:.2f}")
+        lines.append(f"{'':<4} {_EQ[q] + ' (paper)':<20} {p.expression:<30} {note}")
+    lines.append(f"(* = written as the law.  R_n >= {laws.Rn_crit:g}: fully rough, "
+                 f"omega = u = v = 0.  Weights: A {laws.A.sigma}; C {laws.C.sigma}.)")
+    return "\n".join(lines)
+
+
+def format_points(laws, points, labels=None) -> str:
+    """Data, fitted law, eqs 7-9 and the paper's points at each R_n (regime-aware)."""
+    from bridge import reference
+    from bridge.laws import Laws
+    paper = Laws.paper()
+    rows = []          # (Rn, label, {q: value or None})
+    def clean(v):
+        return None if v is None or math.isnan(v) else float(v)
+    if labels is not None:          # one row per run: all quantities share the run order
+        for i, rn in enumerate(points["A"].Rn):
+            rows.append((float(rn), labels[i],
+                         {q: clean(points[q].value[i]) for q in ("A", "B", "C")}))
+    else:                           # reference points: look each quantity up by R_n
+        for rn in sorted({float(r) for q in ("A", "B", "C") for r in points[q].Rn}):
+            vals = {}
+            for q in ("A", "B", "C"):
+                hit = [v for r, v in zip(points[q].Rn, points[q].value) if r == rn]
+                vals[q] = clean(hit[0]) if hit else None
+            rows.append((rn, "", vals))
+    have = {r[0] for r in rows}
+    for rn in reference.RN:
+        if rn not in have:
+            rows.append((rn, "", {q: None for q in ("A", "B", "C")}))
+    rows.sort(key=lambda r: (-r[0], r[1]))
+    head = "  ".join(f"{q + ' ' + c:>7}" for q in ("A", "B", "C")
+                     for c in ("data", "fit", _EQ[q].replace(" ", ""), "paper"))
+    head = f"{'R_n':>6}  {head}  {'regime':<11} run"
+    lines = [head, "-" * len(head)]
+    for rn, label, vals in rows:
+        fit, eq = laws.evaluate(rn), paper.evaluate(rn)
+        cells = []
+        for q in ("A", "B", "C"):
+            cells += [_num(vals[q], "{:.3g}"), _num(fit[q], "{:.3g}"), _num(eq[q], "{:.3g}"),
+                      _num(reference.value(q, rn, "clumps"), "{:.3g}")]
+        lines.append(f"{rn:>6g}  " + "  ".join(f"{c:>7}" for c in cells)
+                     + f"  {fit['regime']:<11} {label}")
+    lines.append("(fit and eq columns are what the FE applies: A = B = 0 when fully rough; "
+                 "paper = clumps, Table 3, section 4.2.2, section 4.2.5)")
+    return "\n".join(lines)
+
+
+def report(laws, points, title: str, labels=None) -> str:
+    return (f"dembc fit: {title}\n"
+            f"fit range 0 <= R_n < {laws.Rn_crit:g} (domain 'interface'); 'all' = every R_n\n\n"
+            f"{format_laws(laws)}\n\n{format_points(laws, points, labels)}")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    from bridge.cli import main
+    sys.exit(main(["fit", *sys.argv[1:]]))

@@ -1,0 +1,113 @@
+"""The paper's reported values, as data (Grabowski, Nitka & Tejchman 2021).
+
+Source: A. Grabowski, M. Nitka, J. Tejchman, "Comparative 3D DEM simulations of
+sand-structure interfaces with similarly shaped clumps versus spheres with contact
+moments", Acta Geotechnica (2021).  Sphere values are the authors' earlier study
+(their ref. [15]), quoted in this paper.  All runs: e0 = 0.55, sigma_n = 100 kPa,
+d50 = 0.5 mm, residual state at u_x = 7 mm.
+
+Conventions: ratios are dimensionless; angles in degrees (``*_deg``); volumetric
+strain as a fraction (dilation positive), not a percentage.  ``None`` marks a value
+the paper does not report.  The tuples run over :data:`RN` (rough to smooth).
+"""
+from __future__ import annotations
+
+CITATION = ("Grabowski A, Nitka M, Tejchman J (2021) Comparative 3D DEM simulations of "
+            "sand-structure interfaces with similarly shaped clumps versus spheres with "
+            "contact moments. Acta Geotechnica")
+
+#: Normalized roughness R_n of the seven DEM runs (section 4.2, Table 2).
+RN = (2.0, 1.0, 0.75, 0.50, 0.25, 0.10, 0.01)
+
+#: Table 2: peak wall friction angle phi_w,max [deg]; spheres in parentheses there.
+PHI_PEAK_DEG = {
+    "clumps": (49.0, 47.5, 45.5, 42.0, 31.5, 23.5, 18.0),
+    "spheres": (49.0, 49.0, 49.0, 44.0, 31.0, 23.0, 18.0),
+}
+
+#: Table 2: residual wall friction angle phi_w,res [deg].
+PHI_RES_DEG = {
+    "clumps": (32.0, 32.0, 32.0, 29.0, 24.0, 21.0, 18.0),
+    "spheres": (35.0, 35.0, 35.0, 32.0, 30.0, 20.0, 18.0),
+}
+
+#: Table 2: residual volumetric strain eps_v (3.3 % -> 0.033), dilation positive.
+EPS_V_RES = {
+    "clumps": (0.033, 0.0327, 0.028, 0.024, 0.016, 0.005, 0.0001),
+    "spheres": (0.039, 0.039, 0.039, 0.030, 0.018, 0.001, 0.0001),
+}
+
+#: Table 3: A = omega*d50/u at the residual state.  The sphere values are huge at
+#: R_n >= 1 because the slip u -> 0 there (section 4.2.2).
+A = {
+    "clumps": (0.75, 0.65, 0.40, 0.20, 0.10, 0.02, 0.01),
+    "spheres": (15000.0, 27.75, 0.85, 0.25, 0.07, 0.03, 0.01),
+}
+
+#: Section 4.2.2 (Fig. 15a): slip u as a fraction of u_x = 7 mm, B = u/u_x, clumps:
+#: "about 0 %, 7 %, 14 %, 35 %, 70 %, 95 % and 99 %".  Spheres (Fig. 15b) are given
+#: only in words ("similar for R_n <= 0.25, slightly lower above"): not tabulated.
+B = {
+    "clumps": (0.0, 0.07, 0.14, 0.35, 0.70, 0.95, 0.99),
+    "spheres": (None,) * 7,
+}
+
+#: Section 4.2.5 (Fig. 24C): C = t'*d50/m', reported only at three R_n.
+#: Clumps: "between 1.0 (R_n = 2) and 40 (R_n = 0.01) and between 1.0 (R_n = 2) and
+#: 8.0 (R_n = 0.10)"; spheres: 4.5 (R_n = 2), 40 (R_n = 0.01), 7.0 (R_n = 0.10).
+C = {
+    "clumps": (1.0, None, None, None, None, 8.0, 40.0),
+    "spheres": (4.5, None, None, None, None, 7.0, 40.0),
+}
+
+#: Section 4.2.2 (Fig. 13a): shear-zone thickness t_s / d50, clumps.  Spheres (Fig.
+#: 13b) only in words: bi-linear, clump zones 15-40 % thinner for R_n >= 0.5.
+T_S_D50 = {
+    "clumps": (12.0, 11.0, 10.0, 8.0, 6.0, 3.0, 1.0),
+    "spheres": (None,) * 7,
+}
+
+#: Section 4.2.2: experimental maximum shear-zone thickness [d50] (their ref. [6]).
+T_S_D50_EXPERIMENT_MAX = 9.0
+
+#: Section 4.2.2: maximum void ratio in the wall shear zone at the residual state.
+E_MAX_RES = {0.01: 0.55, 2.0: 0.86}
+
+#: Section 4.2.3 (Fig. 20), R_n = 1.0: coordination number, maximum and residual.
+COORDINATION_RN1 = {
+    "clumps": {"max": 9.0, "res": 7.2},
+    "spheres": {"max": 5.25, "res": 4.6},
+}
+
+#: Section 5, eqs 7-9 (clumps, 0 <= R_n < 0.75): A ~= 0.5 R_n, B = 1 - R_n, C = 1/R_n,
+#: and for R_n >= 0.75 the wall is fully rough: omega = u = v = 0.
+EQ7_A_SLOPE = 0.5
+EQ8_B_SLOPE = 1.0
+EQ9_C_COEFF = 1.0
+RN_CRIT = 0.75
+
+#: Section 4.2.2: for spheres with contact moments, A ~= R_n for R_n <= 0.75 (ref. [15]).
+SPHERES_A_SLOPE = 1.0
+
+#: Section 4.2: sphere critical roughness for phi_w,max, R_n,crit = 0.50-0.75.
+SPHERES_RN_CRIT_RANGE = (0.50, 0.75)
+
+
+def points(quantity: str, model: str = "clumps") -> list[tuple[float, float]]:
+    """The reported (R_n, value) pairs of ``quantity`` ("A", "B", "C", "t_s_d50",
+    "phi_peak_deg", "phi_res_deg", "eps_v_res") for ``model``, skipping unreported ones."""
+    table = {"A": A, "B": B, "C": C, "t_s_d50": T_S_D50, "phi_peak_deg": PHI_PEAK_DEG,
+             "phi_res_deg": PHI_RES_DEG, "eps_v_res": EPS_V_RES}
+    if quantity not in table:
+        raise ValueError(f"unknown paper quantity {quantity!r}; known: {', '.join(table)}")
+    if model not in table[quantity]:
+        raise ValueError(f"unknown particle model {model!r}; known: clumps, spheres")
+    return [(rn, v) for rn, v in zip(RN, table[quantity][model]) if v is not None]
+
+
+def value(quantity: str, Rn: float, model: str = "clumps") -> float | None:
+    """The reported value of ``quantity`` at ``Rn`` (one of :data:`RN`), or None."""
+    for rn, v in points(quantity, model):
+        if rn == Rn:
+            return v
+    return None

@@ -1,0 +1,340 @@
+"""``InterfaceStats``: the statistics of one DEM interface-shear run (``stats.json``).
+
+The DEM writes one ``stats.json`` per run folder; the bridge reads, validates and fits
+them.  Layout (schema ``dembc.interface_stats``, version 1)::
+
+    {"schema": "dembc.interface_stats", "schema_version": 1,
+     "config":  {"Rn", "d50" [m], "model", "sigma_n" [Pa], "e0", "box" [m, m, m], "mode",
+                 "velocity" [m/s], "density_scaling", "seed", ...extra keys},
+     "results": {"phi_peak_deg", "u_peak" [m], "phi_res_deg", "eps_v_res",
+                 "coordination_max", "coordination_res", "u_x" [m], "slip_u" [m], "B",
+                 "omega" [rad], "A" (or null), "n_prime" [N], "t_prime" [N],
+                 "m_prime" [N m], "C" (or null), "t_s_d50", "inertial_number_max",
+                 optional "<name>_err" standard errors, ...extra keys},
+     "run": {"wall_clock_s", "steps", "spheres", "grains"},
+     "files": {"history": "history.csv", "profiles": "profiles.csv"}}
+
+Signs: x is the shear direction; omega is clockwise positive (front view); eps_v is
+dilation positive; t' is positive when it resists the shear; m' is signed, clockwise
+positive.  A = omega*d50/slip_u (undefined, null, when slip_u = 0), B = slip_u/u_x,
+C = t'*d50/m' (null when m' = 0).
+
+Loading validates every field; any problem raises :class:`StatsError` (a ValueError)
+with one line naming the file and the field.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+SCHEMA = "dembc.interface_stats"
+SCHEMA_VERSION = 1
+
+MODELS = ("clumps", "spheres")
+MODES = ("box", "periodic")
+
+
+class StatsError(ValueError):
+    """A ``stats.json`` that does not satisfy the contract (one line: file, field, why)."""
+
+
+@dataclass(frozen=True)
+class StatsConfig:
+    """The resolved run configuration (SI units); ``extra`` keeps all other keys."""
+    Rn: float                 #: normalized wall roughness R_n >= 0
+    d50: float                #: mean grain diameter [m]
+    model: str                #: "clumps" | "spheres"
+    sigma_n: float            #: normal stress [Pa]
+    e0: float                 #: void ratio achieved before shearing
+    box: tuple                #: (Lx, Ly, Lz) [m]
+    mode: str                 #: "box" | "periodic"
+    velocity: float           #: box velocity [m/s]
+    density_scaling: float    #: mass-scaling factor (1 = none)
+    seed: int                 #: random seed of the packing
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class StatsResults:
+    """Measured interface statistics at the peak and residual state (SI units)."""
+    phi_peak_deg: float         #: peak wall friction angle [deg]
+    u_peak: float               #: box displacement at the peak [m]
+    phi_res_deg: float          #: residual wall friction angle [deg]
+    eps_v_res: float            #: residual volumetric strain, dilation positive
+    coordination_max: float
+    coordination_res: float
+    u_x: float                  #: box displacement at the residual state [m]
+    slip_u: float               #: mean x-displacement of the wall grains [m]
+    B: float                    #: slip ratio u/u_x
+    omega: float                #: mean rotation of the wall grains [rad], clockwise +
+    A: float | None             #: omega*d50/u; None when slip_u == 0
+    n_prime: float              #: vertical wall force on the wall grains [N]
+    t_prime: float              #: horizontal wall force, positive resisting shear [N]
+    m_prime: float              #: wall moment about the grain centres [N m], clockwise +
+    C: float | None             #: t'*d50/m'; None when m' == 0
+    t_s_d50: float              #: shear-zone thickness / d50
+    inertial_number_max: float
+    errors: Mapping[str, float | None] = field(default_factory=dict)  #: name -> std. error
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """Cost of the run."""
+    wall_clock_s: float
+    steps: int
+    spheres: int
+    grains: int
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class InterfaceStats:
+    """One DEM run: configuration, results, cost and the paths of its tables."""
+    config: StatsConfig
+    results: StatsResults
+    run: RunInfo
+    files: Mapping[str, str]
+    schema_version: int = SCHEMA_VERSION
+    path: str | None = field(default=None, compare=False)   #: where it was read from
+
+    @property
+    def Rn(self) -> float:
+        return self.config.Rn
+
+    @property
+    def model(self) -> str:
+        return self.config.model
+
+    def value(self, name: str) -> float | None:
+        """A result by name ("A", "B", "C", ...)."""
+        return getattr(self.results, name)
+
+    def err(self, name: str) -> float | None:
+        """The standard error of a result (from ``<name>_err``), or None if not given."""
+        return self.results.errors.get(name)
+
+    @property
+    def label(self) -> str:
+        return self.path or f"Rn={self.Rn:g} seed={self.config.seed}"
+
+    # ---- JSON -------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        c, r, u = self.config, self.results, self.run
+        config = {"Rn": c.Rn, "d50": c.d50, "model": c.model, "sigma_n": c.sigma_n,
+                  "e0": c.e0, "box": list(c.box), "mode": c.mode, "velocity": c.velocity,
+                  "density_scaling": c.density_scaling, "seed": c.seed, **dict(c.extra)}
+        results = {name: getattr(r, name) for name in _RESULT_FIELDS}
+        results.update({f"{k}_err": v for k, v in r.errors.items()})
+        results.update(dict(r.extra))
+        run = {"wall_clock_s": u.wall_clock_s, "steps": u.steps, "spheres": u.spheres,
+               "grains": u.grains, **dict(u.extra)}
+        return {"schema": SCHEMA, "schema_version": self.schema_version, "config": config,
+                "results": results, "run": run, "files": dict(self.files)}
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "<stats>") -> "InterfaceStats":
+        """Validate and build; raises :class:`StatsError` naming ``source`` and the field."""
+        return _parse(data, source)
+
+    @classmethod
+    def read(cls, path: str | os.PathLike) -> "InterfaceStats":
+        """Read ``stats.json`` (or a run folder holding one)."""
+        p = Path(path)
+        if p.is_dir():
+            p = p / "stats.json"
+        text = p.read_text(encoding="utf-8")       # FileNotFoundError is the user's error
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise StatsError(f"{p}: not valid JSON ({exc})") from None
+        return _parse(data, str(p), path=str(p))
+
+    def write(self, path: str | os.PathLike) -> None:
+        """Write atomically (temp file in the same folder, then os.replace)."""
+        _parse(self.to_dict(), str(path))          # never write what we could not read
+        atomic_write_text(path, json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n")
+
+
+def read_stats(path: str | os.PathLike) -> InterfaceStats:
+    """Shorthand for :meth:`InterfaceStats.read`."""
+    return InterfaceStats.read(path)
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` via a temp file in the same folder and os.replace."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+# ---- validation -------------------------------------------------------------------
+# (key, lower, upper, lower_open, unit hint).  The bounds catch unit slips (mm for m,
+# percent for fractions) as well as unphysical values.
+_CONFIG_NUM = (
+    ("Rn", 0.0, math.inf, False, "normalized roughness, >= 0"),
+    ("d50", 0.0, 0.1, True, "metres, 0 < d50 <= 0.1"),
+    ("sigma_n", 0.0, 1e9, True, "Pa, 0 < sigma_n <= 1e9"),
+    ("e0", 0.0, 3.0, True, "void ratio, 0 < e0 <= 3"),
+    ("velocity", 0.0, 100.0, True, "m/s, 0 < velocity <= 100"),
+    ("density_scaling", 0.0, math.inf, True, "factor, > 0"),
+)
+_RESULT_NUM = (
+    ("phi_peak_deg", 0.0, 90.0, False, "degrees, 0..90"),
+    ("u_peak", 0.0, 1.0, False, "metres, 0..1"),
+    ("phi_res_deg", 0.0, 90.0, False, "degrees, 0..90"),
+    ("eps_v_res", -1.0, 1.0, True, "a fraction, not a percentage, -1 < eps_v < 1"),
+    ("coordination_max", 0.0, 30.0, False, "contacts per grain, 0..30"),
+    ("coordination_res", 0.0, 30.0, False, "contacts per grain, 0..30"),
+    ("u_x", 0.0, 1.0, True, "metres, 0 < u_x <= 1"),
+    ("slip_u", -1.0, 1.0, False, "metres, -1..1"),
+    ("B", -0.25, 1.25, False, "the fraction u/u_x, about 0..1, not a percentage"),
+    ("omega", -math.inf, math.inf, False, "rad"),
+    ("A", -math.inf, math.inf, False, "dimensionless, or null when slip_u = 0"),
+    ("n_prime", -math.inf, math.inf, False, "N"),
+    ("t_prime", -math.inf, math.inf, False, "N"),
+    ("m_prime", -math.inf, math.inf, False, "N m"),
+    ("C", -math.inf, math.inf, False, "dimensionless, or null when m_prime = 0"),
+    ("t_s_d50", 0.0, math.inf, False, "multiples of d50, >= 0"),
+    ("inertial_number_max", 0.0, 1.0, False, "dimensionless, 0..1"),
+)
+_RESULT_FIELDS = tuple(k for k, *_ in _RESULT_NUM)
+_NULLABLE = {"A", "C"}
+
+
+def _fail(source: str, where: str, why: str) -> StatsError:
+    return StatsError(f"{source}: field '{where}': {why}")
+
+
+def _section(data: Mapping, key: str, source: str) -> Mapping:
+    if key not in data:
+        raise _fail(source, key, "missing")
+    if not isinstance(data[key], dict):
+        raise _fail(source, key, f"must be an object, got {type(data[key]).__name__}")
+    return data[key]
+
+
+def _number(sec: Mapping, key: str, where: str, source: str, lo=-math.inf, hi=math.inf,
+            lo_open=False, hint="", nullable=False) -> float | None:
+    name = f"{where}.{key}"
+    if key not in sec:
+        raise _fail(source, name, "missing")
+    v = sec[key]
+    if v is None and nullable:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise _fail(source, name, f"must be a number ({hint}), got {v!r}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise _fail(source, name, f"must be finite, got {v}")
+    if v < lo or (lo_open and v == lo) or v > hi:
+        raise _fail(source, name, f"{v:g} is out of range ({hint})")
+    return v
+
+
+def _integer(sec: Mapping, key: str, where: str, source: str, lo=None) -> int:
+    name = f"{where}.{key}"
+    if key not in sec:
+        raise _fail(source, name, "missing")
+    v = sec[key]
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise _fail(source, name, f"must be an integer, got {v!r}")
+    if lo is not None and v < lo:
+        raise _fail(source, name, f"must be >= {lo}, got {v}")
+    return v
+
+
+def _choice(sec: Mapping, key: str, where: str, source: str, choices) -> str:
+    name = f"{where}.{key}"
+    if key not in sec:
+        raise _fail(source, name, "missing")
+    if sec[key] not in choices:
+        raise _fail(source, name, f"must be one of {', '.join(choices)}; got {sec[key]!r}")
+    return sec[key]
+
+
+def _parse(data: Any, source: str, path: str | None = None) -> InterfaceStats:
+    if not isinstance(data, dict):
+        raise StatsError(f"{source}: not a stats object (top level is {type(data).__name__})")
+    if data.get("schema") != SCHEMA:
+        raise _fail(source, "schema", f"must be {SCHEMA!r}, got {data.get('schema')!r}"
+                    + (" (missing)" if "schema" not in data else ""))
+    ver = data.get("schema_version")
+    if isinstance(ver, bool) or not isinstance(ver, int):
+        raise _fail(source, "schema_version", f"must be an integer, got {ver!r}")
+    if ver > SCHEMA_VERSION:
+        raise _fail(source, "schema_version",
+                    f"{ver} is newer than this dembc reads ({SCHEMA_VERSION}); upgrade dembc")
+    if ver < 1:
+        raise _fail(source, "schema_version", f"must be >= 1, got {ver}")
+
+    cfg = _section(data, "config", source)
+    nums = {k: _number(cfg, k, "config", source, lo, hi, op, hint)
+            for k, lo, hi, op, hint in _CONFIG_NUM}
+    box = cfg.get("box")
+    if "box" not in cfg:
+        raise _fail(source, "config.box", "missing")
+    if (not isinstance(box, list) or len(box) != 3
+            or any(isinstance(b, bool) or not isinstance(b, (int, float)) for b in box)
+            or not all(math.isfinite(b) and 0 < b <= 10 for b in box)):
+        raise _fail(source, "config.box", f"must be [Lx, Ly, Lz] in metres, each in (0, 10]; "
+                    f"got {box!r}")
+    config = StatsConfig(
+        model=_choice(cfg, "model", "config", source, MODELS),
+        mode=_choice(cfg, "mode", "config", source, MODES),
+        seed=_integer(cfg, "seed", "config", source),
+        box=tuple(float(b) for b in box), **nums,
+        extra={k: v for k, v in cfg.items() if k not in nums and k not in
+               ("model", "mode", "seed", "box")})
+
+    res = _section(data, "results", source)
+    vals = {k: _number(res, k, "results", source, lo, hi, op, hint, nullable=k in _NULLABLE)
+            for k, lo, hi, op, hint in _RESULT_NUM}
+    errors = {}
+    for k, v in res.items():
+        if k.endswith("_err"):
+            errors[k[:-4]] = _number(res, k, "results", source, 0.0, math.inf, False,
+                                     "standard error, >= 0, or null", nullable=True)
+    if vals["slip_u"] == 0.0 and vals["A"] is not None:
+        raise _fail(source, "results.A", "slip_u = 0, so A = omega*d50/u is undefined "
+                    "(fully rough wall): write null")
+    if vals["m_prime"] == 0.0 and vals["C"] is not None:
+        raise _fail(source, "results.C", "m_prime = 0, so C = t'*d50/m' is undefined: "
+                    "write null")
+    extra = {k: v for k, v in res.items() if k not in vals and not k.endswith("_err")}
+    results = StatsResults(errors=errors, extra=extra, **vals)
+
+    run_sec = _section(data, "run", source)
+    run = RunInfo(
+        wall_clock_s=_number(run_sec, "wall_clock_s", "run", source, 0.0, math.inf, False,
+                             "seconds, >= 0"),
+        steps=_integer(run_sec, "steps", "run", source, lo=0),
+        spheres=_integer(run_sec, "spheres", "run", source, lo=0),
+        grains=_integer(run_sec, "grains", "run", source, lo=0),
+        extra={k: v for k, v in run_sec.items()
+               if k not in ("wall_clock_s", "steps", "spheres", "grains")})
+
+    files = _section(data, "files", source)
+    for k in ("history", "profiles"):
+        if not isinstance(files.get(k), str):
+            raise _fail(source, f"files.{k}", "missing" if k not in files
+                        else f"must be a file name, got {files[k]!r}")
+    return InterfaceStats(config=config, results=results, run=run, files=dict(files),
+                          schema_version=ver, path=path)
