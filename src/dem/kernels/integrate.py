@@ -1,0 +1,206 @@
+"""Leapfrog integration of rigid bodies (YADE NewtonIntegrator) with Cundall damping (eq 5).
+
+Positions and orientations live at integer steps, velocities at half steps.  The
+forces of step n (from x^n and v^{n-1/2}) give v^{n+1/2} and x^{n+1}.
+
+Translation: a = (F/m + g)/s (s = density-scaling factor: inertia x s, weight kept),
+damped per component a_i <- a_i (1 - alpha sgn(a_i (v_i + dt a_i / 2))).
+Rotation, spherical bodies: dw = T/(I s), damped likewise with w; q <- dq(w dt) q.
+Rotation, aspherical bodies (clumps): global angular momentum L at half steps,
+torque damped per global component with sgn(T_i W_i); the half-step orientation
+q^{n+1/2} is used for the second velocity evaluation (Fincham/Omelyan form of
+YADE's exactAsphericalRot scheme).
+
+Body flags: bit 0 = aspherical, bit 1 = fixed (not integrated).
+"""
+import math
+
+from numba import njit, prange
+
+from . import JIT, JIT_PAR
+from .vec import cross, min_image, quat_mul, quat_normalize, quat_rotate, quat_rotate_inv, sgn, wrap
+
+
+@njit(**JIT, inline="always")
+def _damp(a, v, dt, alpha):
+    return a * (1.0 - alpha * sgn(a * (v + 0.5 * dt * a)))
+
+
+@njit(**JIT_PAR)
+def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bF, bT,
+                     mx, mlev, mpb, mx0,
+                     f_buf, t_buf, gravity, dt, damping, mass_scale, period,
+                     bdisp2, bbad, vmax):
+    """Sum member loads (and zero the buffers), integrate bodies, place members.
+
+    Writes bF/bT (total load of this step, torque about the body centre), bdisp2[b]
+    (largest squared member displacement since the last list build) and bbad[b]
+    (1 if the body's velocity became non-finite or exceeded vmax).
+    """
+    nb = bx.shape[0]
+    nchunk = f_buf.shape[0]
+    for b in prange(nb):
+        Fx = 0.0
+        Fy = 0.0
+        Fz = 0.0
+        Tx = 0.0
+        Ty = 0.0
+        Tz = 0.0
+        for k in range(bfirst[b], bfirst[b + 1]):
+            fx = 0.0
+            fy = 0.0
+            fz = 0.0
+            tx = 0.0
+            ty = 0.0
+            tz = 0.0
+            for c in range(nchunk):
+                fx += f_buf[c, k, 0]
+                fy += f_buf[c, k, 1]
+                fz += f_buf[c, k, 2]
+                tx += t_buf[c, k, 0]
+                ty += t_buf[c, k, 1]
+                tz += t_buf[c, k, 2]
+                f_buf[c, k, 0] = 0.0
+                f_buf[c, k, 1] = 0.0
+                f_buf[c, k, 2] = 0.0
+                t_buf[c, k, 0] = 0.0
+                t_buf[c, k, 1] = 0.0
+                t_buf[c, k, 2] = 0.0
+            ux, uy, uz = cross(mlev[k, 0], mlev[k, 1], mlev[k, 2], fx, fy, fz)
+            Fx += fx
+            Fy += fy
+            Fz += fz
+            Tx += tx + ux
+            Ty += ty + uy
+            Tz += tz + uz
+        bF[b, 0] = Fx
+        bF[b, 1] = Fy
+        bF[b, 2] = Fz
+        bT[b, 0] = Tx
+        bT[b, 1] = Ty
+        bT[b, 2] = Tz
+        flag = bflag[b]
+        if flag & 2:
+            bdisp2[b] = 0.0
+            continue
+        m = bm[b]
+        inv = 1.0 / (m * mass_scale)
+        # translation
+        ax = (Fx + m * gravity[0]) * inv
+        ay = (Fy + m * gravity[1]) * inv
+        az = (Fz + m * gravity[2]) * inv
+        if damping > 0.0:
+            ax = _damp(ax, bv[b, 0], dt, damping)
+            ay = _damp(ay, bv[b, 1], dt, damping)
+            az = _damp(az, bv[b, 2], dt, damping)
+        vx = bv[b, 0] + dt * ax
+        vy = bv[b, 1] + dt * ay
+        vz = bv[b, 2] + dt * az
+        bv[b, 0] = vx
+        bv[b, 1] = vy
+        bv[b, 2] = vz
+        bx[b, 0] = wrap(bx[b, 0] + dt * vx, period[0])
+        bx[b, 1] = wrap(bx[b, 1] + dt * vy, period[1])
+        bx[b, 2] = wrap(bx[b, 2] + dt * vz, period[2])
+        sp = vx * vx + vy * vy + vz * vz
+        if not (sp <= vmax * vmax):  # also catches NaN
+            bbad[b] = 1
+        qw = bq[b, 0]
+        qx = bq[b, 1]
+        qy = bq[b, 2]
+        qz = bq[b, 3]
+        if flag & 1:
+            # aspherical: damp the torque per global component with the current spin
+            if damping > 0.0:
+                Tx *= 1.0 - damping * sgn(Tx * bw[b, 0])
+                Ty *= 1.0 - damping * sgn(Ty * bw[b, 1])
+                Tz *= 1.0 - damping * sgn(Tz * bw[b, 2])
+            isc = 1.0 / mass_scale
+            I1 = bI[b, 0]
+            I2 = bI[b, 1]
+            I3 = bI[b, 2]
+            Lx = bL[b, 0]
+            Ly = bL[b, 1]
+            Lz = bL[b, 2]
+            # L^n = L^{n-1/2} + dt/2 T ; w_b^n = R^T L^n / I
+            hx = Lx + 0.5 * dt * Tx * isc
+            hy = Ly + 0.5 * dt * Ty * isc
+            hz = Lz + 0.5 * dt * Tz * isc
+            ox, oy, oz = quat_rotate_inv(qw, qx, qy, qz, hx, hy, hz)
+            ox /= I1
+            oy /= I2
+            oz /= I3
+            dw, dx_, dy_, dz_ = quat_mul(qw, qx, qy, qz, 0.0, ox, oy, oz)
+            hw = qw + 0.25 * dt * dw
+            hqx = qx + 0.25 * dt * dx_
+            hqy = qy + 0.25 * dt * dy_
+            hqz = qz + 0.25 * dt * dz_
+            hw, hqx, hqy, hqz = quat_normalize(hw, hqx, hqy, hqz)
+            Lx += dt * Tx * isc
+            Ly += dt * Ty * isc
+            Lz += dt * Tz * isc
+            bL[b, 0] = Lx
+            bL[b, 1] = Ly
+            bL[b, 2] = Lz
+            ox, oy, oz = quat_rotate_inv(hw, hqx, hqy, hqz, Lx, Ly, Lz)
+            ox /= I1
+            oy /= I2
+            oz /= I3
+            dw, dx_, dy_, dz_ = quat_mul(hw, hqx, hqy, hqz, 0.0, ox, oy, oz)
+            qw, qx, qy, qz = quat_normalize(qw + 0.5 * dt * dw, qx + 0.5 * dt * dx_,
+                                            qy + 0.5 * dt * dy_, qz + 0.5 * dt * dz_)
+            wx, wy, wz = quat_rotate(qw, qx, qy, qz, ox, oy, oz)
+        else:
+            iI = 1.0 / (bI[b, 0] * mass_scale)
+            aax = Tx * iI
+            aay = Ty * iI
+            aaz = Tz * iI
+            if damping > 0.0:
+                aax = _damp(aax, bw[b, 0], dt, damping)
+                aay = _damp(aay, bw[b, 1], dt, damping)
+                aaz = _damp(aaz, bw[b, 2], dt, damping)
+            wx = bw[b, 0] + dt * aax
+            wy = bw[b, 1] + dt * aay
+            wz = bw[b, 2] + dt * aaz
+            wn = math.sqrt(wx * wx + wy * wy + wz * wz)
+            if wn > 0.0:
+                ang = wn * dt
+                s = math.sin(0.5 * ang) / wn
+                qw, qx, qy, qz = quat_mul(math.cos(0.5 * ang), wx * s, wy * s, wz * s,
+                                          qw, qx, qy, qz)
+                qw, qx, qy, qz = quat_normalize(qw, qx, qy, qz)
+        bw[b, 0] = wx
+        bw[b, 1] = wy
+        bw[b, 2] = wz
+        bq[b, 0] = qw
+        bq[b, 1] = qx
+        bq[b, 2] = qy
+        bq[b, 3] = qz
+        btheta[b, 0] += dt * wx
+        btheta[b, 1] += dt * wy
+        btheta[b, 2] += dt * wz
+        # place members rigidly; track displacement since the last list build
+        dmax = 0.0
+        for k in range(bfirst[b], bfirst[b + 1]):
+            if flag & 1:
+                lx, ly, lz = quat_rotate(qw, qx, qy, qz, mpb[k, 0], mpb[k, 1], mpb[k, 2])
+            else:
+                lx = mlev[k, 0]
+                ly = mlev[k, 1]
+                lz = mlev[k, 2]
+            mlev[k, 0] = lx
+            mlev[k, 1] = ly
+            mlev[k, 2] = lz
+            px = bx[b, 0] + lx
+            py = bx[b, 1] + ly
+            pz = bx[b, 2] + lz
+            mx[k, 0] = px
+            mx[k, 1] = py
+            mx[k, 2] = pz
+            ddx = min_image(px - mx0[k, 0], period[0])
+            ddy = min_image(py - mx0[k, 1], period[1])
+            ddz = min_image(pz - mx0[k, 2], period[2])
+            d2 = ddx * ddx + ddy * ddy + ddz * ddz
+            if d2 > dmax:
+                dmax = d2
+        bdisp2[b] = dmax

@@ -1,0 +1,74 @@
+"""Scalar 3-vector and quaternion helpers for kernels (tuples of floats, no allocation).
+
+Quaternions are (w, x, y, z); ``quat_rotate(q, v)`` maps body-frame v to global.
+"""
+import math
+
+from numba import njit
+
+from . import JIT
+
+
+@njit(**JIT, inline="always")
+def cross(ax, ay, az, bx, by, bz):
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+@njit(**JIT, inline="always")
+def sgn(x):
+    """sign with sgn(0) = 0 (so a body at rest is not damped)."""
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    return 0.0
+
+
+@njit(**JIT, inline="always")
+def min_image(d, L):
+    """Minimum-image component for period L (L <= 0: not periodic)."""
+    if L > 0.0:
+        return d - L * math.floor(d / L + 0.5)
+    return d
+
+
+@njit(**JIT, inline="always")
+def wrap(x, L):
+    """Wrap a coordinate into [0, L) (L <= 0: unchanged)."""
+    if L > 0.0:
+        x = x - L * math.floor(x / L)
+        if x >= L:  # round-off guard
+            x -= L
+    return x
+
+
+@njit(**JIT, inline="always")
+def quat_mul(aw, ax, ay, az, bw, bx, by, bz):
+    return (aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw)
+
+
+@njit(**JIT, inline="always")
+def quat_rotate(qw, qx, qy, qz, vx, vy, vz):
+    """R(q) v for a unit quaternion (body frame -> global)."""
+    # t = 2 q_vec x v ; v' = v + w t + q_vec x t
+    tx, ty, tz = cross(qx, qy, qz, vx, vy, vz)
+    tx *= 2.0
+    ty *= 2.0
+    tz *= 2.0
+    ux, uy, uz = cross(qx, qy, qz, tx, ty, tz)
+    return vx + qw * tx + ux, vy + qw * ty + uy, vz + qw * tz + uz
+
+
+@njit(**JIT, inline="always")
+def quat_rotate_inv(qw, qx, qy, qz, vx, vy, vz):
+    """R(q)^T v (global -> body frame)."""
+    return quat_rotate(qw, -qx, -qy, -qz, vx, vy, vz)
+
+
+@njit(**JIT, inline="always")
+def quat_normalize(qw, qx, qy, qz):
+    s = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    return qw * s, qx * s, qy * s, qz * s

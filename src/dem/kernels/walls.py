@@ -1,0 +1,512 @@
+"""Sphere-wall contacts: infinite planes and triangle meshes (face, edge and vertex contacts).
+
+Geometry is evaluated in each wall's own frame (member position minus the wall's
+displacement, wrapped into [0, L) in periodic directions; meshes are tiled by one
+period on each side so that seams are ordinary shared edges).
+
+Feature keys (history keys): plane p -> p; face of base triangle t -> Np + t;
+edge e -> Np + NB + e; vertex v -> Np + NB + NE + v.  A sphere touching several
+features of one mesh keeps a face contact, drops edge contacts adjacent to a
+touched face, and drops vertex contacts adjacent to a touched face or edge; equal
+keys (a shared edge seen from both faces) count once.  So a sphere on a flat
+facet pair, in a valley or on a ridge gets the force of the equivalent analytic
+surface.  When a contact moves onto an adjacent feature (its contact point moves
+by less than the sphere radius), the shear-force history is carried over.
+
+Wall contacts follow YADE's facet convention: reference radii R_w = f_w r (f_w = 2
+for facets: K_n = 4/3 E r) and R_s = r; contact point c = x - (r - U/2) n with n
+from the wall into the sphere; relative velocity v_s + w_s x (c - x_s) - v_wall.
+
+Slot layout (per wall-candidate member row, S slots): key (int64, -1 empty) and
+a float record of length NSLOT: fs(0:3) n(3:6) mr(6:9) c(9:12, wall frame)
+F(12:15, total force on the sphere) U(15).
+"""
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from . import JIT, JIT_PAR
+from .pairs import rotate_history, stiffness
+from .vec import cross, min_image, wrap
+
+NSLOT = 16
+MAXC = 24  # contacts considered per member per step (overflow flagged)
+
+FACE, EDGE, VERTEX, PLANE = 0, 1, 2, 3
+
+
+@njit(**JIT)
+def closest_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
+    """Closest point of triangle abc to p and its Voronoi region.
+
+    region: 0 face, 1 edge ab, 2 edge bc, 3 edge ca, 4 vertex a, 5 vertex b, 6 vertex c.
+    """
+    abx = bx - ax
+    aby = by - ay
+    abz = bz - az
+    acx = cx - ax
+    acy = cy - ay
+    acz = cz - az
+    apx = px - ax
+    apy = py - ay
+    apz = pz - az
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
+    if d1 <= 0.0 and d2 <= 0.0:
+        return ax, ay, az, 4
+    bpx = px - bx
+    bpy = py - by
+    bpz = pz - bz
+    d3 = abx * bpx + aby * bpy + abz * bpz
+    d4 = acx * bpx + acy * bpy + acz * bpz
+    if d3 >= 0.0 and d4 <= d3:
+        return bx, by, bz, 5
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        v = d1 / (d1 - d3)
+        return ax + v * abx, ay + v * aby, az + v * abz, 1
+    cpx = px - cx
+    cpy = py - cy
+    cpz = pz - cz
+    d5 = abx * cpx + aby * cpy + abz * cpz
+    d6 = acx * cpx + acy * cpy + acz * cpz
+    if d6 >= 0.0 and d5 <= d6:
+        return cx, cy, cz, 6
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        w = d2 / (d2 - d6)
+        return ax + w * acx, ay + w * acy, az + w * acz, 3
+    va = d3 * d6 - d5 * d4
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        return bx + w * (cx - bx), by + w * (cy - by), bz + w * (cz - bz), 2
+    denom = 1.0 / (va + vb + vc)
+    v = vb * denom
+    w = vc * denom
+    return (ax + abx * v + acx * w, ay + aby * v + acy * w, az + abz * v + acz * w, 0)
+
+
+@njit(**JIT)
+def _grid_cell(w, px, py, pz, tg_origin, tg_size, tg_n):
+    """Cell of wall w's triangle grid containing the wall-frame point p, or -1."""
+    ix = int(math.floor((px - tg_origin[w, 0]) / tg_size[w, 0]))
+    iy = int(math.floor((py - tg_origin[w, 1]) / tg_size[w, 1]))
+    iz = int(math.floor((pz - tg_origin[w, 2]) / tg_size[w, 2]))
+    if ix < 0 or iy < 0 or iz < 0 or ix >= tg_n[w, 0] or iy >= tg_n[w, 1] or iz >= tg_n[w, 2]:
+        return -1
+    return (ix * tg_n[w, 1] + iy) * tg_n[w, 2] + iz
+
+
+@njit(**JIT_PAR)
+def _cand_pass(x, rad, period, skin, pl_p0, pl_n, pl_wall, tr_v, tr_wall,
+               tg_origin, tg_size, tg_n, tg_off, tg_cstart, tg_tri, w_disp,
+               count, start, feat, fill):
+    n = x.shape[0]
+    npl = pl_p0.shape[0]
+    nw = w_disp.shape[0]
+    for k in prange(n):
+        r = rad[k]
+        reach = r + skin
+        pos = start[k] if fill else 0
+        cnt = 0
+        for p in range(npl):
+            w = pl_wall[p]
+            L = ((x[k, 0] - w_disp[w, 0] - pl_p0[p, 0]) * pl_n[p, 0]
+                 + (x[k, 1] - w_disp[w, 1] - pl_p0[p, 1]) * pl_n[p, 1]
+                 + (x[k, 2] - w_disp[w, 2] - pl_p0[p, 2]) * pl_n[p, 2])
+            if abs(L) < reach:
+                if fill:
+                    feat[pos] = p
+                    pos += 1
+                cnt += 1
+        for w in range(nw):
+            if tg_n[w, 0] == 0:
+                continue
+            px = wrap(x[k, 0] - w_disp[w, 0], period[0])
+            py = wrap(x[k, 1] - w_disp[w, 1], period[1])
+            pz = wrap(x[k, 2] - w_disp[w, 2], period[2])
+            cell = _grid_cell(w, px, py, pz, tg_origin, tg_size, tg_n)
+            if cell < 0:
+                continue
+            cell += tg_off[w]
+            for q in range(tg_cstart[cell], tg_cstart[cell + 1]):
+                t = tg_tri[q]
+                qx, qy, qz, reg = closest_on_triangle(px, py, pz, tr_v[t, 0], tr_v[t, 1], tr_v[t, 2],
+                                                      tr_v[t, 3], tr_v[t, 4], tr_v[t, 5],
+                                                      tr_v[t, 6], tr_v[t, 7], tr_v[t, 8])
+                d2 = (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2
+                if d2 < reach * reach:
+                    if fill:
+                        feat[pos] = npl + t
+                        pos += 1
+                    cnt += 1
+        if not fill:
+            count[k] = cnt
+
+
+@njit(**JIT)
+def wall_candidates(x, rad, period, skin, pl_p0, pl_n, pl_wall, tr_v, tr_wall,
+                    tg_origin, tg_size, tg_n, tg_off, tg_cstart, tg_tri, w_disp):
+    """Member rows near walls: (rows (M,) member ids, start (M+1,), feat (K,) candidate features).
+
+    Features: plane index p, or Np + tiled triangle index.
+    """
+    n = x.shape[0]
+    count = np.zeros(n, dtype=np.int64)
+    start = np.zeros(n + 1, dtype=np.int64)
+    dummy = np.zeros(1, dtype=np.int64)
+    _cand_pass(x, rad, period, skin, pl_p0, pl_n, pl_wall, tr_v, tr_wall, tg_origin, tg_size,
+               tg_n, tg_off, tg_cstart, tg_tri, w_disp, count, start, dummy, False)
+    for k in range(n):
+        start[k + 1] = start[k] + count[k]
+    feat_all = np.empty(start[n], dtype=np.int64)
+    _cand_pass(x, rad, period, skin, pl_p0, pl_n, pl_wall, tr_v, tr_wall, tg_origin, tg_size,
+               tg_n, tg_off, tg_cstart, tg_tri, w_disp, count, start, feat_all, True)
+    m = 0
+    for k in range(n):
+        if count[k] > 0:
+            m += 1
+    rows = np.empty(m, dtype=np.int64)
+    rstart = np.zeros(m + 1, dtype=np.int64)
+    a = 0
+    for k in range(n):
+        if count[k] > 0:
+            rows[a] = k
+            rstart[a + 1] = rstart[a] + count[k]
+            a += 1
+    return rows, rstart, feat_all
+
+
+@njit(**JIT)
+def remap_slots(old_rows, old_key, old_rec, new_rows, new_key, new_rec):
+    """Carry wall-contact slots to the new rows (by member id; both row lists ascending)."""
+    a = 0
+    for b in range(new_rows.shape[0]):
+        k = new_rows[b]
+        while a < old_rows.shape[0] and old_rows[a] < k:
+            a += 1
+        if a < old_rows.shape[0] and old_rows[a] == k:
+            for s in range(old_key.shape[1]):
+                new_key[b, s] = old_key[a, s]
+                for q in range(old_rec.shape[2]):
+                    new_rec[b, s, q] = old_rec[a, s, q]
+
+
+@njit(**JIT_PAR)
+def wall_forces(chunk_r, rows, rstart, feat,
+                x, lever, rad, mbody, mmat, bvel, bangvel,
+                pl_p0, pl_n, pl_wall, tr_v, tr_n, tr_wall, tr_base,
+                tb_edges, tb_verts, edge_tris, edge_verts, vt_start, vt_tris,
+                w_disp, w_vel, w_mat, w_radf, w_origin, feat_wall,
+                slot_key, slot_rec,
+                mat_E, mat_nu, tanphi, roll_on, roll_beta, roll_eta,
+                period, dt, stiff_mode, kn_c, ks_c, reproject, has_roll,
+                sc_key, sc_int, sc_geo, sc_slot,
+                f_buf, t_buf, wf_buf, wt_buf, wk_buf, wn_buf, overflow):
+    """Wall contact forces of all candidate rows, chunked like the pair loop.
+
+    f_buf/t_buf (nchunk, N, 3): member force/torque; wf_buf/wt_buf (nchunk, Nw, 3):
+    force/torque exerted by the grains on each wall (torque about w_origin + w_disp);
+    wk_buf (nchunk, Nw): sum of K_n of the wall's contacts; wn_buf: contact count.
+    Scratch per chunk: sc_key (nchunk, MAXC), sc_int (nchunk, MAXC, 4) = (type, id,
+    wall, slot), sc_geo (nchunk, MAXC, 8) = (n, U, c, ok), sc_slot (nchunk, S).
+    feat_wall (nkeys,): the wall owning each feature key.
+    """
+    nchunk = chunk_r.shape[0] - 1
+    npl = pl_p0.shape[0]
+    nb = tb_edges.shape[0]
+    ne = edge_tris.shape[0]
+    nslot = slot_key.shape[1]
+    for ch in prange(nchunk):
+        for row in range(chunk_r[ch], chunk_r[ch + 1]):
+            k = rows[row]
+            r = rad[k]
+            # ---- gather contacts
+            m = 0
+            for q in range(rstart[row], rstart[row + 1]):
+                f = feat[q]
+                if f < npl:
+                    w = pl_wall[f]
+                    px = x[k, 0] - w_disp[w, 0]
+                    py = x[k, 1] - w_disp[w, 1]
+                    pz = x[k, 2] - w_disp[w, 2]
+                    L = ((px - pl_p0[f, 0]) * pl_n[f, 0] + (py - pl_p0[f, 1]) * pl_n[f, 1]
+                         + (pz - pl_p0[f, 2]) * pl_n[f, 2])
+                    aL = abs(L)
+                    if aL >= r:
+                        continue
+                    s = 1.0 if L >= 0.0 else -1.0
+                    nx = s * pl_n[f, 0]
+                    ny = s * pl_n[f, 1]
+                    nz = s * pl_n[f, 2]
+                    key = f
+                    typ = PLANE
+                    fid = f
+                    dist = aL
+                    qx = px - L * pl_n[f, 0]
+                    qy = py - L * pl_n[f, 1]
+                    qz = pz - L * pl_n[f, 2]
+                else:
+                    t = f - npl
+                    w = tr_wall[t]
+                    px = wrap(x[k, 0] - w_disp[w, 0], period[0])
+                    py = wrap(x[k, 1] - w_disp[w, 1], period[1])
+                    pz = wrap(x[k, 2] - w_disp[w, 2], period[2])
+                    qx, qy, qz, reg = closest_on_triangle(
+                        px, py, pz, tr_v[t, 0], tr_v[t, 1], tr_v[t, 2], tr_v[t, 3], tr_v[t, 4],
+                        tr_v[t, 5], tr_v[t, 6], tr_v[t, 7], tr_v[t, 8])
+                    ex = px - qx
+                    ey = py - qy
+                    ez = pz - qz
+                    d2 = ex * ex + ey * ey + ez * ez
+                    if d2 >= r * r:
+                        continue
+                    dist = math.sqrt(d2)
+                    base = tr_base[t]
+                    if reg == 0:
+                        s = (ex * tr_n[t, 0] + ey * tr_n[t, 1] + ez * tr_n[t, 2])
+                        s = 1.0 if s >= 0.0 else -1.0
+                        nx = s * tr_n[t, 0]
+                        ny = s * tr_n[t, 1]
+                        nz = s * tr_n[t, 2]
+                        typ = FACE
+                        fid = base
+                        key = npl + base
+                    else:
+                        if dist == 0.0:
+                            continue
+                        nx = ex / dist
+                        ny = ey / dist
+                        nz = ez / dist
+                        if reg <= 3:
+                            typ = EDGE
+                            fid = tb_edges[base, reg - 1]
+                            key = npl + nb + fid
+                        else:
+                            typ = VERTEX
+                            fid = tb_verts[base, reg - 4]
+                            key = npl + nb + ne + fid
+                dup = False
+                for a in range(m):
+                    if sc_key[ch, a] == key:
+                        dup = True
+                        break
+                if dup:
+                    continue
+                if m >= sc_key.shape[1]:
+                    overflow[ch] += 1
+                    continue
+                sc_key[ch, m] = key
+                sc_int[ch, m, 0] = typ
+                sc_int[ch, m, 1] = fid
+                sc_int[ch, m, 2] = w
+                sc_int[ch, m, 3] = -1
+                sc_geo[ch, m, 0] = nx
+                sc_geo[ch, m, 1] = ny
+                sc_geo[ch, m, 2] = nz
+                sc_geo[ch, m, 3] = r - dist
+                sc_geo[ch, m, 4] = qx
+                sc_geo[ch, m, 5] = qy
+                sc_geo[ch, m, 6] = qz
+                sc_geo[ch, m, 7] = 1.0
+                m += 1
+            # ---- eliminate edges next to touched faces, vertices next to touched faces/edges
+            for a in range(m):
+                if sc_int[ch, a, 0] == EDGE:
+                    e = sc_int[ch, a, 1]
+                    for b in range(m):
+                        if sc_int[ch, b, 0] == FACE and (sc_int[ch, b, 1] == edge_tris[e, 0]
+                                                         or sc_int[ch, b, 1] == edge_tris[e, 1]):
+                            sc_geo[ch, a, 7] = 0.0
+                            break
+            for a in range(m):
+                if sc_int[ch, a, 0] == VERTEX:
+                    v = sc_int[ch, a, 1]
+                    for b in range(m):
+                        if sc_geo[ch, b, 7] == 0.0:
+                            continue
+                        tb = sc_int[ch, b, 0]
+                        if tb == FACE:
+                            for z in range(vt_start[v], vt_start[v + 1]):
+                                if vt_tris[z] == sc_int[ch, b, 1]:
+                                    sc_geo[ch, a, 7] = 0.0
+                        elif tb == EDGE:
+                            e = sc_int[ch, b, 1]
+                            if edge_verts[e, 0] == v or edge_verts[e, 1] == v:
+                                sc_geo[ch, a, 7] = 0.0
+                        if sc_geo[ch, a, 7] == 0.0:
+                            break
+            # ---- match history slots by key, then by proximity (same wall, adjacent feature)
+            # slot status: 0 empty, 1 occupied not yet matched, 2 matched, 3 fresh this step
+            for s_ in range(nslot):
+                sc_slot[ch, s_] = 1 if slot_key[row, s_] >= 0 else 0
+            for a in range(m):
+                if sc_geo[ch, a, 7] == 0.0:
+                    continue
+                for s_ in range(nslot):
+                    if sc_slot[ch, s_] == 1 and slot_key[row, s_] == sc_key[ch, a]:
+                        sc_int[ch, a, 3] = s_
+                        sc_slot[ch, s_] = 2
+                        break
+            for a in range(m):
+                if sc_geo[ch, a, 7] == 0.0 or sc_int[ch, a, 3] >= 0:
+                    continue
+                best = -1
+                bestd = r * r
+                for s_ in range(nslot):
+                    if sc_slot[ch, s_] != 1 or feat_wall[slot_key[row, s_]] != sc_int[ch, a, 2]:
+                        continue
+                    ddx = min_image(sc_geo[ch, a, 4] - slot_rec[row, s_, 9], period[0])
+                    ddy = min_image(sc_geo[ch, a, 5] - slot_rec[row, s_, 10], period[1])
+                    ddz = min_image(sc_geo[ch, a, 6] - slot_rec[row, s_, 11], period[2])
+                    d2 = ddx * ddx + ddy * ddy + ddz * ddz
+                    if d2 < bestd:
+                        bestd = d2
+                        best = s_
+                if best >= 0:
+                    sc_int[ch, a, 3] = best
+                    sc_slot[ch, best] = 2
+            # erase unmatched slots, then give free slots to new contacts
+            for s_ in range(nslot):
+                if sc_slot[ch, s_] == 1:
+                    slot_key[row, s_] = -1
+                    sc_slot[ch, s_] = 0
+            for a in range(m):
+                if sc_geo[ch, a, 7] == 0.0 or sc_int[ch, a, 3] >= 0:
+                    continue
+                for s_ in range(nslot):
+                    if sc_slot[ch, s_] == 0:
+                        sc_int[ch, a, 3] = s_
+                        sc_slot[ch, s_] = 3
+                        break
+                if sc_int[ch, a, 3] < 0:
+                    overflow[ch] += 1
+                    sc_geo[ch, a, 7] = 0.0
+            # ---- forces
+            bi = mbody[k]
+            wsx = bangvel[bi, 0]
+            wsy = bangvel[bi, 1]
+            wsz = bangvel[bi, 2]
+            lx, ly, lz = cross(wsx, wsy, wsz, lever[k, 0], lever[k, 1], lever[k, 2])
+            vsx = bvel[bi, 0] + lx
+            vsy = bvel[bi, 1] + ly
+            vsz = bvel[bi, 2] + lz
+            ms = mmat[k]
+            for a in range(m):
+                if sc_geo[ch, a, 7] == 0.0:
+                    continue
+                s_ = sc_int[ch, a, 3]
+                w = sc_int[ch, a, 2]
+                mw = w_mat[w]
+                nx = sc_geo[ch, a, 0]
+                ny = sc_geo[ch, a, 1]
+                nz = sc_geo[ch, a, 2]
+                U = sc_geo[ch, a, 3]
+                Rw = w_radf[w] * r
+                kn, ks = stiffness(stiff_mode, kn_c, ks_c, mat_E[mw], mat_nu[mw], Rw,
+                                   mat_E[ms], mat_nu[ms], r)
+                roll = has_roll and roll_on[mw, ms]
+                if sc_slot[ch, s_] == 3:
+                    sx = 0.0
+                    sy = 0.0
+                    sz = 0.0
+                    mx_ = 0.0
+                    my_ = 0.0
+                    mz_ = 0.0
+                else:
+                    npx = slot_rec[row, s_, 3]
+                    npy = slot_rec[row, s_, 4]
+                    npz = slot_rec[row, s_, 5]
+                    spin = 0.5 * dt * (wsx * npx + wsy * npy + wsz * npz)
+                    sx, sy, sz = rotate_history(slot_rec[row, s_, 0], slot_rec[row, s_, 1],
+                                                slot_rec[row, s_, 2], npx, npy, npz, nx, ny, nz,
+                                                spin, reproject)
+                    if roll:
+                        mx_, my_, mz_ = rotate_history(slot_rec[row, s_, 6], slot_rec[row, s_, 7],
+                                                       slot_rec[row, s_, 8], npx, npy, npz,
+                                                       nx, ny, nz, spin, reproject)
+                    else:
+                        mx_ = 0.0
+                        my_ = 0.0
+                        mz_ = 0.0
+                arm = r - 0.5 * U
+                # contact-point velocity of the sphere minus the wall's (translating walls)
+                cx, cy, cz = cross(wsx, wsy, wsz, nx, ny, nz)
+                vrx = vsx - arm * cx - w_vel[w, 0]
+                vry = vsy - arm * cy - w_vel[w, 1]
+                vrz = vsz - arm * cz - w_vel[w, 2]
+                vn = vrx * nx + vry * ny + vrz * nz
+                sx -= ks * dt * (vrx - vn * nx)
+                sy -= ks * dt * (vry - vn * ny)
+                sz -= ks * dt * (vrz - vn * nz)
+                fn = kn * U
+                lim = tanphi[mw, ms] * fn
+                s2 = sx * sx + sy * sy + sz * sz
+                if s2 > lim * lim:
+                    sc = lim / math.sqrt(s2)
+                    sx *= sc
+                    sy *= sc
+                    sz *= sc
+                Fx = fn * nx + sx
+                Fy = fn * ny + sy
+                Fz = fn * nz + sz
+                qx, qy, qz = cross(nx, ny, nz, sx, sy, sz)
+                tx = -arm * qx
+                ty = -arm * qy
+                tz = -arm * qz
+                if roll:
+                    dn = (wsx * nx + wsy * ny + wsz * nz)
+                    b1 = roll_beta[mw]
+                    b2 = roll_beta[ms]
+                    beta = 2.0 * b1 * b2 / (b1 + b2) if b1 > 0.0 and b2 > 0.0 else 0.0
+                    kr = beta * ks * Rw * r
+                    mx_ -= kr * dt * (wsx - dn * nx)
+                    my_ -= kr * dt * (wsy - dn * ny)
+                    mz_ -= kr * dt * (wsz - dn * nz)
+                    mlim = min(roll_eta[mw] * Rw, roll_eta[ms] * r) * fn
+                    m2 = mx_ * mx_ + my_ * my_ + mz_ * mz_
+                    if mlim >= 0.0 and m2 > mlim * mlim:
+                        sc = mlim / math.sqrt(m2)
+                        mx_ *= sc
+                        my_ *= sc
+                        mz_ *= sc
+                    tx += mx_
+                    ty += my_
+                    tz += mz_
+                slot_key[row, s_] = sc_key[ch, a]
+                slot_rec[row, s_, 0] = sx
+                slot_rec[row, s_, 1] = sy
+                slot_rec[row, s_, 2] = sz
+                slot_rec[row, s_, 3] = nx
+                slot_rec[row, s_, 4] = ny
+                slot_rec[row, s_, 5] = nz
+                slot_rec[row, s_, 6] = mx_
+                slot_rec[row, s_, 7] = my_
+                slot_rec[row, s_, 8] = mz_
+                slot_rec[row, s_, 9] = sc_geo[ch, a, 4]
+                slot_rec[row, s_, 10] = sc_geo[ch, a, 5]
+                slot_rec[row, s_, 11] = sc_geo[ch, a, 6]
+                slot_rec[row, s_, 12] = Fx
+                slot_rec[row, s_, 13] = Fy
+                slot_rec[row, s_, 14] = Fz
+                slot_rec[row, s_, 15] = U
+                f_buf[ch, k, 0] += Fx
+                f_buf[ch, k, 1] += Fy
+                f_buf[ch, k, 2] += Fz
+                t_buf[ch, k, 0] += tx
+                t_buf[ch, k, 1] += ty
+                t_buf[ch, k, 2] += tz
+                # reaction on the wall (-F at c), torque about the wall's reference point
+                ccx = sc_geo[ch, a, 4] - w_origin[w, 0]
+                ccy = sc_geo[ch, a, 5] - w_origin[w, 1]
+                ccz = sc_geo[ch, a, 6] - w_origin[w, 2]
+                wf_buf[ch, w, 0] -= Fx
+                wf_buf[ch, w, 1] -= Fy
+                wf_buf[ch, w, 2] -= Fz
+                ux, uy, uz = cross(ccx, ccy, ccz, -Fx, -Fy, -Fz)
+                wt_buf[ch, w, 0] += ux
+                wt_buf[ch, w, 1] += uy
+                wt_buf[ch, w, 2] += uz
+                wk_buf[ch, w] += kn
+                wn_buf[ch, w] += 1.0

@@ -1,0 +1,44 @@
+"""Array containers handed to the compiled step loop (namedtuples of numpy arrays).
+
+Structure of arrays, float64/int64, C-contiguous.  A sphere is a one-member rigid
+body; clump members of body b are members first[b] .. first[b+1]-1.
+"""
+from collections import namedtuple
+
+#: rigid bodies (Nb): position (wrapped in periodic directions), half-step velocity and
+#: angular velocity (global), orientation quaternion (w, x, y, z; body -> global),
+#: global angular momentum (aspherical bodies), mass, principal inertia, flags
+#: (bit 0 aspherical, bit 1 fixed), member CSR, accumulated rotation, last load.
+Bodies = namedtuple("Bodies", "x v q w L m I flag first theta F T")
+
+#: member spheres (Ns): global position (= body position + lever), lever R(q) p,
+#: body-frame offset p, radius, owning body, material id, position at the last build.
+Members = namedtuple("Members", "x lever pb rad body mat x0")
+
+#: Verlet half list (CSR rows by member i, sorted by j) with per-pair history.
+Pairs = namedtuple("Pairs", "chunk_rows row_start pj state fs n mr")
+
+#: static wall geometry (wall frame): planes, tiled triangles, base topology, grids.
+Geometry = namedtuple("Geometry", "pl_p0 pl_n pl_wall tr_v tr_n tr_wall tr_base tb_edges tb_verts "
+                                  "edge_tris edge_verts vt_start vt_tris feat_wall "
+                                  "tg_origin tg_size tg_n tg_off tg_cstart tg_tri")
+
+#: wall motion and loads (Nw).
+WallState = namedtuple("WallState", "disp disp0 vel vel_presc mat radf origin force torque kn_sum "
+                                    "ncontact servo_dir servo_target servo_gain servo_vmax")
+
+#: member rows near walls, their candidate features and contact slots.
+WallRows = namedtuple("WallRows", "chunk_r rows start feat key rec")
+
+#: per-chunk scratch and reduction buffers of the wall loop.
+WallScratch = namedtuple("WallScratch", "sc_key sc_int sc_geo sc_slot wf wt wk wn overflow")
+
+#: material-pair tables and the contact-law switches.
+Contact = namedtuple("Contact", "E nu tanphi roll_on roll_beta roll_eta stiff_mode kn ks reproject "
+                                "has_roll")
+
+#: scalars of the integrator.
+Scalars = namedtuple("Scalars", "skin dt period gravity damping mass_scale vmax")
+
+#: per-chunk force buffers and per-body flags.
+Buffers = namedtuple("Buffers", "f t disp2 bad")
