@@ -142,6 +142,16 @@ class LayerConfig:
         if self.save_every is not None and not self.save_every > 0:
             raise ValueError(f"save_every={self.save_every} must be > 0 [m] or None")
 
+    def check_mesh(self, material) -> np.ndarray:
+        """Node heights for ``material``; ValueError if the elements are too tall for its l."""
+        y = self.node_heights(material.d50)
+        hmax = float(np.max(np.diff(y)))
+        if self.h_max_over_l is not None and hmax > self.h_max_over_l * material.l * (1 + 1e-9):
+            raise ValueError(f"mesh too coarse for l: element height {hmax:.4g} m exceeds "
+                             f"{self.h_max_over_l:g} * l = {self.h_max_over_l * material.l:.4g} m; "
+                             f"refine (smaller h) or use a larger l")
+        return y
+
     def node_heights(self, d50: float) -> np.ndarray:
         """Node heights of the strip, 0 .. H."""
         if self.y_nodes is not None:
@@ -216,12 +226,8 @@ class ShearLayer:
 
         self.material, self.wall, self.top, self.config = material, wall, top, config
         mat, cfg = material, config
-        y = cfg.node_heights(mat.d50)
+        y = cfg.check_mesh(mat)
         hmax = float(np.max(np.diff(y)))
-        if cfg.h_max_over_l is not None and hmax > cfg.h_max_over_l * mat.l * (1 + 1e-9):
-            raise ValueError(f"mesh too coarse for l: element height {hmax:.4g} m exceeds "
-                             f"{cfg.h_max_over_l:g} * l = {cfg.h_max_over_l * mat.l:.4g} m; "
-                             f"refine (smaller h) or use a larger l")
         self.H = float(cfg.H)
         self.h = hmax
         self.ny = len(y) - 1
@@ -363,6 +369,7 @@ class ShearLayer:
         self.history = History()
         self.stats = {"steps": 0, "iterations": 0, "cuts": 0, "wall_time_s": 0.0}
         self.snapshots: list[Snapshot] = []
+        self._peak_tau, self._peak_snap = 0.0, None
         self._record(0)
 
     # ------------------------------------------------------------------ state evaluation
@@ -489,6 +496,7 @@ class ShearLayer:
                 if dU < dU_min:
                     self.stats["wall_time_s"] += time.perf_counter() - t0
                     self.save_snapshot()
+                    self._finish_snapshots()
                     raise ConvergenceError(
                         f"no convergence at U = {target:.6g} m (last converged U = {self.U_c:.6g} m, "
                         f"step below dU_min = {dU_min:.3g} m): {exc}", self) from None
@@ -504,6 +512,7 @@ class ShearLayer:
             if callback is not None:
                 callback(self)
         self.stats["wall_time_s"] += time.perf_counter() - t0
+        self._finish_snapshots()
         return self
 
     # ------------------------------------------------------------------ wall quantities
@@ -534,6 +543,17 @@ class ShearLayer:
             getattr(h, k).append(float(s[k]))
         h.iterations.append(int(it))
         h.n_plastic.append(int(np.count_nonzero(self.flag == 1)))
+        if abs(s["tau"]) > self._peak_tau:   # keep the state at the peak wall shear stress
+            self._peak_tau = abs(s["tau"])
+            self._peak_snap = self._snapshot()
+
+    def _finish_snapshots(self):
+        """Add the peak state to the snapshots (kept sorted by U)."""
+        p = self._peak_snap
+        if p is not None and p.U > 0 and not any(math.isclose(s.U, p.U, rel_tol=0, abs_tol=1e-15)
+                                                 for s in self.snapshots):
+            self.snapshots.append(p)
+            self.snapshots.sort(key=lambda s: s.U)
 
     # ------------------------------------------------------------------ fields
     def qp_fields(self) -> dict:
@@ -554,12 +574,12 @@ class ShearLayer:
         nd = self.basis.nodal_dofs
         return {"u": np.c_[self.x_c[nd[0]], self.x_c[nd[1]]], "omega": self.x_c[nd[2]].copy()}
 
-    def cell_fields(self) -> dict:
+    def cell_fields(self, q: dict | None = None) -> dict:
         """Element averages of the point data (gamma_p, stresses, couple stress, void ratio)."""
         dx = self.B.dx
         ne, nq = dx.shape
         avg = lambda a: (a.reshape(ne, nq) * dx).sum(1) / dx.sum(1)  # noqa: E731
-        q = self.qp_fields()
+        q = self.qp_fields() if q is None else q
         l = self.material.l
         s = q["sig"]
         return {"gamma_p": avg(q["gamma_p"]), "sigma_xx": avg(s[:, 0]), "sigma_yy": avg(s[:, 1]),
@@ -568,9 +588,13 @@ class ShearLayer:
 
     def save_snapshot(self):
         """Append the committed state to ``snapshots`` (once per U)."""
-        if self.snapshots and math.isclose(self.snapshots[-1].U, self.U_c, rel_tol=0, abs_tol=1e-15):
+        if any(math.isclose(s.U, self.U_c, rel_tol=0, abs_tol=1e-15) for s in self.snapshots):
             return
-        self.snapshots.append(Snapshot(self.U_c, self.qp_fields(), self.nodal_fields(), self.cell_fields()))
+        self.snapshots.append(self._snapshot())
+
+    def _snapshot(self) -> Snapshot:
+        q = self.qp_fields()
+        return Snapshot(self.U_c, q, self.nodal_fields(), self.cell_fields(q))
 
     def parameters(self) -> dict:
         """Geometry, mesh, loading and solver parameters actually used (SI)."""
