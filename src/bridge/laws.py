@@ -341,6 +341,14 @@ def fit_quantity(points: Points, candidates: Sequence[tuple[str, str]],
     return replace(primary, alternatives=tuple(alts), skipped=tuple(skipped))
 
 
+def check_forms(forms: Mapping[str, str]) -> None:
+    """Raise LawsError unless ``forms`` maps A/B/C to known "form" or "form:domain"."""
+    for q, f in forms.items():
+        if q not in QUANTITIES:
+            raise LawsError(f"unknown quantity {q!r} in forms; known: A, B, C")
+        _candidates(q, f)
+
+
 def _candidates(quantity: str, primary: str | None) -> tuple:
     """Default candidates, with ``primary`` ("form" or "form:domain") moved first."""
     cands = list(DEFAULT_CANDIDATES[quantity])
@@ -373,9 +381,7 @@ def fit_points(points: Mapping[str, Points], Rn_crit: float = RN_CRIT,
     if not (isinstance(Rn_crit, (int, float)) and math.isfinite(Rn_crit) and Rn_crit > 0):
         raise LawsError(f"Rn_crit must be a number > 0; got {Rn_crit!r}")
     forms = dict(forms or {})
-    unknown = set(forms) - set(QUANTITIES)
-    if unknown:
-        raise LawsError(f"unknown quantity {sorted(unknown)[0]!r} in forms; known: A, B, C")
+    check_forms(forms)
     laws = {q: fit_quantity(points[q], _candidates(q, forms.get(q)), Rn_crit)
             for q in QUANTITIES}
     prov = {"tool": _tool_version(),
@@ -431,17 +437,19 @@ def points_from_stats(runs: Sequence, Rn_crit: float = RN_CRIT) -> dict[str, Poi
     out = {}
     for q in QUANTITIES:
         val = np.array([np.nan if s.value(q) is None else s.value(q) for s in runs], float)
-        errs = [s.err(q) for s in runs]
-        given = [e is not None for e in errs]
+        defined = [s for s in runs if s.value(q) is not None]    # null A, C carry no error
+        given = [s.err(q) is not None for s in defined]
         if any(given) and not all(given):
-            missing = next(s.label for s, g in zip(runs, given) if not g)
-            raise LawsError(f"{q}_err is given in {sum(given)} of {len(runs)} runs (not in "
-                            f"{missing}); give it in all runs or in none")
-        err = np.array(errs, float) if all(given) else None
-        if err is not None and np.any(err[np.isfinite(val)] <= 0):
-            bad = next(s.label for s, e, v in zip(runs, errs, val) if e <= 0 and np.isfinite(v))
-            raise LawsError(f"{bad}: {q}_err = 0 cannot weight the fit (give a positive "
-                            f"standard error or none)")
+            missing = next(s.label for s, g in zip(defined, given) if not g)
+            raise LawsError(f"{q}_err is given in {sum(given)} of {len(defined)} runs that have "
+                            f"{q} (not in {missing}); give it in all of them or in none")
+        err = None
+        if given and all(given):
+            err = np.array([np.nan if s.value(q) is None else s.err(q) for s in runs], float)
+            bad = [s.label for s in defined if s.err(q) <= 0]
+            if bad:
+                raise LawsError(f"{bad[0]}: {q}_err = 0 cannot weight the fit (give a "
+                                f"positive standard error or none)")
         out[q] = Points(q, Rn, val, err)
     return out
 

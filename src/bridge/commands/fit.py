@@ -63,6 +63,7 @@ def run(args) -> int:
     if out.is_dir():
         raise ValueError(f"-o {out}: is a folder; give a file name such as {out}/laws.json")
     forms = parse_forms(args.form)
+    L.check_forms(forms)
 
     if args.paper:
         laws = L.fit_paper(args.rn_crit, forms)
