@@ -363,3 +363,14 @@ def test_paper_points_and_reference_tables():
     assert reference.value("eps_v_res", 1.0, "spheres") == 0.039
     with pytest.raises(LawsError, match="no B values for spheres"):
         paper_points("spheres")
+
+
+def test_smooth_wall_run_at_Rn_zero():
+    """R_n = 0: A = 0 joins the A fit; C (null, m' = 0, i.e. infinite) is left out of C."""
+    runs = synthetic_runs(4, 8) + [make_stats(0.0, 0.0, 1.0, None, seed=60,
+                                              errors={"A": SIG_A, "B": SIG_B})]
+    laws = fit_laws(runs)
+    assert laws.A.n_points == 5 and laws.A.Rn_range[0] == 0.0
+    assert laws.C.n_points == 4 and laws.C.Rn_range[0] > 0
+    ev = laws.evaluate(0.0)
+    assert (ev["A"], ev["B"], ev["C"]) == (0.0, 1.0, math.inf)

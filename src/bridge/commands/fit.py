@@ -140,10 +140,11 @@ def format_laws(laws) -> str:
             se = law.stderr.get(name)
             if se:
                 note = (f"{name} = {pv:g}: {(pv - law.params[name]) / se:+.1f} s.e. from the "
-                        f"fit, ratio {pv / law.params[name]:.2f}")
+                        f"fit; paper/fit = {pv / law.params[name]:.2f}")
         lines.append(f"{'':<4} {_EQ[q] + ' (paper)':<20} {p.expression:<30} {note}")
-    lines.append(f"(* = written as the law.  R_n >= {laws.Rn_crit:g}: fully rough, "
-                 f"omega = u = v = 0.  Weights: A {laws.A.sigma}; C {laws.C.sigma}.)")
+    lines.append(f"* = written as the law.  R_n >= {laws.Rn_crit:g}: fully rough, "
+                 f"omega = u = v = 0.  ΔAIC: against the best fit to the same points.")
+    lines += [f"weights {q}: {laws.law(q).sigma}" for q in ("A", "B", "C")]
     return "\n".join(lines)
 
 
