@@ -29,7 +29,7 @@ def strain7(u, om, l):
     ``u`` is the displacement DiscreteField (``u.grad[i, j] = du_i/dx_j``), ``om`` the rotation
     DiscreteField (clockwise positive); ``e_ij = u_i,j - e_ij omega``, ``e_xy = +1``.
     """
-    w = om.value
+    w = np.asarray(om)
     z = 0.0 * w
     return np.array([u.grad[0, 0], u.grad[1, 1], z, u.grad[0, 1] - w, u.grad[1, 0] + w,
                      l * om.grad[0], l * om.grad[1]])
@@ -43,13 +43,13 @@ def _points_to_form(a: np.ndarray, ne: int, nq: int) -> np.ndarray:
 
 @LinearForm
 def _f_int(v, eta, w):
-    return np.einsum("i...,i...->...", w["sig"].value, strain7(v, eta, w["ell"].value[0, 0]))
+    return np.einsum("i...,i...->...", np.asarray(w["sig"]), strain7(v, eta, np.asarray(w["ell"])[0, 0]))
 
 
 @BilinearForm
 def _k_tan(u, om, v, eta, w):
-    ell = w["ell"].value[0, 0]
-    return np.einsum("i...,ij...,j...->...", strain7(v, eta, ell), w["Dt"].value, strain7(u, om, ell))
+    ell = np.asarray(w["ell"])[0, 0]
+    return np.einsum("i...,ij...,j...->...", strain7(v, eta, ell), np.asarray(w["Dt"]), strain7(u, om, ell))
 
 
 def residual_form(basis, sig: np.ndarray, l: float) -> np.ndarray:

@@ -328,7 +328,7 @@ class ShearLayer:
                                           self.rw[rows[ok]], (self.nred, self.nred))
         # residual weights for the convergence norm: moment rows scaled by 1/l
         wnorm = np.ones(self.nred)
-        om_all = np.asarray(basis.get_dofs().all(OM), dtype=np.int64)
+        om_all = np.asarray(basis.get_dofs(elements=True).all(OM), dtype=np.int64)
         wnorm[self.cmap[om_all][self.cmap[om_all] >= 0]] = 1.0 / mat.l
         self._wnorm = wnorm
 
@@ -562,11 +562,11 @@ class ShearLayer:
         u, om = self.basis.interpolate(self.x_c)
         npts = self.npts
         e = self.eps_c
-        w = om.value.reshape(npts)
+        w = np.asarray(om).reshape(npts)
         uxy, uyx = e[:, 3] + w, e[:, 4] - w
         J = (1.0 + e[:, 0]) * (1.0 + e[:, 1]) - uxy * uyx
         return {"y": self.qp_y, "dx": self.B.dx.reshape(npts),
-                "u_x": u.value[0].reshape(npts), "u_y": u.value[1].reshape(npts),
+                "u_x": np.asarray(u)[0].reshape(npts), "u_y": np.asarray(u)[1].reshape(npts),
                 "omega": w, "J": J, "sig": self.sig_c.copy(), "gamma_p": self.gam_c.copy()}
 
     def nodal_fields(self) -> dict:

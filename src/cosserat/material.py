@@ -328,14 +328,65 @@ def calibrate(phi_w_peak_deg: float, phi_w_res_deg: float, base: Material | None
     def resid(sp):
         return float(tan_phi_w_steady(sp, rowe_sin_psi(sp, sr))) - target
 
-    if resid(sr) > 0:
+    if resid(sr) >= 0:
         raise ValueError(f"phi_w_peak_deg={phi_w_peak_deg} must exceed phi_w_res_deg={phi_w_res_deg}")
-    hi = 0.999
-    while resid(hi) < 0 or not np.isfinite(resid(hi)):
-        hi = 0.5 * (hi + sr)
-        if hi - sr < 1e-6:
-            raise ValueError(f"phi_w_peak_deg={phi_w_peak_deg} cannot be reached by this model")
-    sp = brentq(resid, sr, hi, xtol=1e-14)
+    grid = np.linspace(sr, 0.999, 2001)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        vals = tan_phi_w_steady(grid, rowe_sin_psi(grid, sr)) - target
+    ok = np.nonzero(np.isfinite(vals) & (vals > 0))[0]
+    if ok.size == 0:
+        raise ValueError(f"phi_w_peak_deg={phi_w_peak_deg} cannot be reached by this model")
+    sp = brentq(resid, grid[ok[0] - 1], grid[ok[0]], xtol=1e-14)
     phir = math.degrees(math.asin(sr))
     return dataclasses.replace(base, model="sand", phip_deg=math.degrees(math.asin(sp)),
                                phir_deg=phir, phicv_deg=phir)
+
+
+def simple_shear_point(material: Material, sigma_n: float, gamma_max: float, dgamma: float = 1e-3,
+                       sig0=None) -> dict:
+    """Homogeneous plane-strain simple shear at one material point (the "point driver").
+
+    ``u_x,y = gamma`` is prescribed, ``e_xx = e_zz = 0``, curvature zero; ``e_yy`` and the Cosserat
+    rotation follow from ``sigma_yy = -sigma_n`` and moment balance ``sigma_xy = sigma_yx`` (m = 0).
+    Starts from ``sig0`` (default: the geostatic stress of ``material``).  Returns arrays
+    ``gamma, tau (= sigma_xy), eps_v (= e_yy, dilation +), omega, gamma_p``.
+    """
+    from .plasticity import return_map
+
+    De = np.ascontiguousarray(material.De())
+    Pi = np.ascontiguousarray(material.Pi())
+    prm = np.ascontiguousarray(material.law_params())
+    sig_c = np.array([material.initial_stress(sigma_n) if sig0 is None else sig0], float)
+    eps_c = np.zeros((1, 7))
+    gam_c = np.zeros(1)
+    kf = np.ones(1)
+    sig = np.empty((1, 7))
+    Dt = np.empty((1, 7, 7))
+    gam = np.empty(1)
+    flag = np.zeros(1, dtype=np.int64)
+    n = int(round(gamma_max / dgamma))
+    out = {k: np.zeros(n + 1) for k in ("gamma", "tau", "eps_v", "omega", "gamma_p")}
+    out["tau"][0] = sig_c[0, 3]
+    ey, om = 0.0, 0.0
+    for i in range(1, n + 1):
+        g = i * dgamma
+        for _ in range(50):
+            eps = np.array([[0.0, ey, 0.0, g - om, om, 0.0, 0.0]])
+            if return_map(eps, eps_c, sig_c, gam_c, kf, De, Pi, material.G, material.K,
+                          material.code, prm, sig, Dt, gam, flag):
+                raise RuntimeError("return mapping failed in the point driver")
+            r = np.array([sig[0, 1] + sigma_n, sig[0, 3] - sig[0, 4]])
+            if abs(r[0]) <= 1e-12 * sigma_n and abs(r[1]) <= 1e-12 * max(sigma_n, abs(sig[0, 3])):
+                break
+            D = Dt[0]
+            # d eps/d(ey, om): e_yy -> (1), e_xy -> (-om), e_yx -> (+om)
+            J = np.array([[D[1, 1], -D[1, 3] + D[1, 4]],
+                          [D[3, 1] - D[4, 1], -D[3, 3] + D[3, 4] + D[4, 3] - D[4, 4]]])
+            d = np.linalg.solve(J, -r)
+            ey, om = ey + d[0], om + d[1]
+        else:
+            raise RuntimeError("point driver did not converge")
+        sig_c, eps_c, gam_c = sig.copy(), eps.copy(), gam.copy()
+        out["gamma"][i], out["tau"][i], out["eps_v"][i] = g, sig[0, 3], ey
+        out["omega"][i], out["gamma_p"][i] = om, gam[0]
+    return out

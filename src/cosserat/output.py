@@ -74,6 +74,38 @@ def shear_zone_thickness(h, f, frac: float = 0.05) -> float:
     return float(h[-1])
 
 
+def band_width(y, f, frac: float = 0.05) -> float:
+    """Width of the band around ``argmax |f|`` where ``|f| > frac * max |f|`` (linear interpolation
+    of the two crossings; a band reaching a boundary ends there)."""
+    y, a = np.asarray(y, float), np.abs(np.asarray(f, float))
+    if a.size == 0 or not np.any(a > 0):
+        return 0.0
+    i = int(np.argmax(a))
+    thr = frac * a[i]
+    lo, hi = y[0], y[-1]
+    for j in range(i - 1, -1, -1):
+        if a[j] <= thr:
+            lo = y[j] + (thr - a[j]) / (a[j + 1] - a[j]) * (y[j + 1] - y[j])
+            break
+    for j in range(i + 1, a.size):
+        if a[j] <= thr:
+            hi = y[j - 1] + (a[j - 1] - thr) / (a[j - 1] - a[j]) * (y[j] - y[j - 1])
+            break
+    return float(hi - lo)
+
+
+def row_profile(layer, values: np.ndarray):
+    """Element-row averages of point values (point-major) of an x-independent layer: (y_c, f)."""
+    dx = layer.B.dx
+    ne, nq = dx.shape
+    ecell = (values.reshape(ne, nq) * dx).sum(1) / dx.sum(1)
+    yc = (layer.qp_y.reshape(ne, nq) * dx).sum(1) / dx.sum(1)
+    key = np.round(yc / layer.h * 1e6).astype(np.int64)
+    uk, inv = np.unique(key, return_inverse=True)
+    cnt = np.bincount(inv)
+    return np.bincount(inv, yc) / cnt, np.bincount(inv, ecell) / cnt
+
+
 def shear_zone(prof: dict) -> dict:
     """``t_s`` (omega rule), ``t_s_far`` (omega - omega_far) and ``t_s_gamma`` (gamma_p) in m."""
     om = prof["omega"]
