@@ -98,7 +98,8 @@ class LayerConfig:
     ``dU_min = 1e-6`` d50.  ``save_every`` [m]: spacing of saved profile/field snapshots (the
     final state is always saved; ``None`` = final only).  ``gamma0`` in ``gamma0_zone =
     (y0, y1)``: initial plastic strain (pre-softened wall zone, note A7); ``kfac`` in
-    ``kfac_zone``: factor on the yield strength k (J2 imperfection, note §6c).
+    ``kfac_zone``: factor on the yield strength k (J2 imperfection, note §6c).  Zones are open
+    intervals ``y0 < y < y1`` applied at the quadrature points.
     ``h_max_over_l``: reject meshes with element height > this * l (None: no check).
     """
 
@@ -353,10 +354,10 @@ class ShearLayer:
         self.kfac = np.ones(self.npts)
         y0, y1 = cfg.gamma0_zone
         if cfg.gamma0 and y1 > y0:
-            self.gam_c[(self.qp_y >= y0) & (self.qp_y <= y1)] = cfg.gamma0
+            self.gam_c[(self.qp_y > y0) & (self.qp_y < y1)] = cfg.gamma0
         y0, y1 = cfg.kfac_zone
         if cfg.kfac != 1.0 and y1 > y0:
-            self.kfac[(self.qp_y >= y0) & (self.qp_y <= y1)] = cfg.kfac
+            self.kfac[(self.qp_y > y0) & (self.qp_y < y1)] = cfg.kfac
         self.sig = self.sig_c.copy()
         self.Dt = np.empty((self.npts, 7, 7))
         self.gam = self.gam_c.copy()
@@ -407,6 +408,16 @@ class ShearLayer:
         out[ok] = z[self.cmap[ok]]
         return out
 
+    def _eval_reduced(self, x):
+        r, nfail = self.evaluate(x)
+        if nfail:
+            raise _StepFailure(f"return mapping failed at {nfail} points")
+        rr = self.reduce_vector(r)
+        res = self._norm(rr)
+        if not math.isfinite(res):
+            raise _StepFailure("NaN residual")
+        return r, rr, res
+
     def _norm(self, rr: np.ndarray) -> float:
         return float(np.linalg.norm(rr * self._wnorm))
 
@@ -434,31 +445,34 @@ class ShearLayer:
                           np.matmul(Ke, dg[self.B.ed][:, :, None])[:, :, 0].ravel(), minlength=self.N)
         dz = lu.solve(-(self.reduce_vector(self.r_c + Kdg)))
         x = self.x_c + dg + self.prolong(dz)
+        r, rr, res = self._eval_reduced(x)
         grow = 0
-        last = math.inf
         for it in range(1, cfg.max_iter + 1):
-            r, nfail = self.evaluate(x)
-            if nfail:
-                raise _StepFailure(f"return mapping failed at {nfail} points")
-            rr = self.reduce_vector(r)
-            res = self._norm(rr)
-            if not math.isfinite(res):
-                raise _StepFailure("NaN residual")
             # force scale: the normal load sigma_n W, or the shear force tau W when larger
             ref = max(self.F_ref, abs(r[self.wall_ux].sum()), abs(r[self.top_ux].sum()))
             if res <= cfg.tol * ref:
                 self._commit(x, r, U_new)
                 return it
-            grow = grow + 1 if res > last else 0
-            if grow >= 3:
-                raise _StepFailure("residual grew in 3 consecutive iterations")
-            last = res
             Kred, _ = self.reduced_tangent(self.Dt)
             try:
                 dz = splu(Kred.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(-rr)
             except RuntimeError as exc:  # singular matrix
                 raise _StepFailure(str(exc)) from None
-            x = x + self.prolong(dz)
+            dx = self.prolong(dz)
+            x_new = x + dx
+            r_new, rr_new, res_new = self._eval_reduced(x_new)
+            # backtracking line search when the full Newton step increases the residual: breaks
+            # the loading/unloading cycles of points at the elastic-plastic boundary
+            alpha = 1.0
+            while res_new > res and alpha > 1.0 / 16:
+                alpha *= 0.5
+                self.stats["line_search"] = self.stats.get("line_search", 0) + 1
+                x_new = x + alpha * dx
+                r_new, rr_new, res_new = self._eval_reduced(x_new)
+            grow = grow + 1 if res_new > res else 0
+            if grow >= 3:
+                raise _StepFailure("residual grew in 3 consecutive iterations")
+            x, r, rr, res = x_new, r_new, rr_new, res_new
         raise _StepFailure(f"no convergence in {cfg.max_iter} iterations (residual {res:.3e})")
 
     # ------------------------------------------------------------------ the loading history

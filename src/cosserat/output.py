@@ -94,16 +94,33 @@ def band_width(y, f, frac: float = 0.05) -> float:
     return float(hi - lo)
 
 
-def row_profile(layer, values: np.ndarray):
-    """Element-row averages of point values (point-major) of an x-independent layer: (y_c, f)."""
+def row_profile(layer, values: np.ndarray, level: str = "qp"):
+    """Profile across the height of point values (point-major) of an x-independent layer.
+
+    ``level="qp"``: average over the points at the same height (3 per element row for Q2);
+    ``level="element"``: element-row averages.  Returns ``(y, f, dy)`` sorted by y, with ``dy``
+    the height each row represents (its quadrature weight; ``sum(dy) = H``).
+    """
     dx = layer.B.dx
     ne, nq = dx.shape
-    ecell = (values.reshape(ne, nq) * dx).sum(1) / dx.sum(1)
-    yc = (layer.qp_y.reshape(ne, nq) * dx).sum(1) / dx.sum(1)
-    key = np.round(yc / layer.h * 1e6).astype(np.int64)
-    uk, inv = np.unique(key, return_inverse=True)
-    cnt = np.bincount(inv)
-    return np.bincount(inv, yc) / cnt, np.bincount(inv, ecell) / cnt
+    if level == "element":
+        f = (values.reshape(ne, nq) * dx).sum(1) / dx.sum(1)
+        y = (layer.qp_y.reshape(ne, nq) * dx).sum(1) / dx.sum(1)
+        w = dx.sum(1)
+    else:
+        f, y, w = values.ravel(), layer.qp_y, dx.ravel()
+    key = np.round(y / layer.H * 1e9).astype(np.int64)
+    _, inv = np.unique(key, return_inverse=True)
+    ws = np.bincount(inv, w)
+    return np.bincount(inv, w * y) / ws, np.bincount(inv, w * f) / ws, ws / layer.W
+
+
+def band_measure(dy, f, frac: float = 0.05) -> float:
+    """Total height of the rows where ``|f| > frac * max |f|`` (rows and dy from :func:`row_profile`)."""
+    a = np.abs(np.asarray(f, float))
+    if a.size == 0 or not np.any(a > 0):
+        return 0.0
+    return float(np.sum(np.asarray(dy)[a > frac * a.max()]))
 
 
 def shear_zone(prof: dict) -> dict:
