@@ -183,10 +183,10 @@ class _StepFailure(Exception):
 # ---------------------------------------------------------------------- results
 @dataclass
 class History:
-    """Per converged step (SI): box displacement U, wall shear stress tau (= sigma_xy > 0 for +x
-    shear), wall couple mu_w (couple of the wall on the body, clockwise +, N m/m^2... per unit wall
-    length: N), wall slip u_w, wall rotation omega_w, lid displacement v_top (+ up), Newton
-    iterations."""
+    """Per converged step (SI): box displacement U [m], wall shear stress tau [Pa] (= sigma_xy,
+    > 0 for +x shear), wall couple mu_w [N/m] (couple of the wall on the body per unit wall area,
+    clockwise +), wall slip u_w [m], wall rotation omega_w [rad], lid displacement v_top [m] (+ up),
+    Newton iterations and the number of plastic points."""
 
     U: list = field(default_factory=list)
     tau: list = field(default_factory=list)
@@ -256,7 +256,6 @@ class ShearLayer:
         UX, UY, OM = "u^1^1", "u^2^1", "u^2"
         self.wall_ux, self.wall_uy, self.wall_om = (dofs("bottom", n) for n in (UX, UY, OM))
         self.top_ux, self.top_uy, self.top_om = (dofs("top", n) for n in (UX, UY, OM))
-        self.wall_om_vertex = self.wall_om  # Q1/P1 rotation lives on vertices only
 
         # ---- ties: periodic right -> left, lid, static wall omega
         master = np.arange(self.N)
