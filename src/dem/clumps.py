@@ -408,8 +408,9 @@ def fibonacci_sphere(n: int) -> np.ndarray:
 def enclosing_sphere(template: ClumpTemplate):
     """Smallest sphere enclosing all members: returns (centre (3,), diameter d_circ).
 
-    Minimises the convex function f(x) = max_k(|x - c_k| + r_k) by Nelder-Mead from the
-    volume-weighted member centre, restarted until it stops improving; d_circ = 2 min f.
+    Minimises the convex function f(x) = max_k(|x - c_k| + r_k): SLSQP on the epigraph
+    form (min t s.t. t >= |x - c_k| + r_k), then Nelder-Mead restarts from the best point
+    until f stops improving; d_circ = 2 min f.
     """
     c, r = template.centres, template.radii
     if template.n == 1:
@@ -418,16 +419,22 @@ def enclosing_sphere(template: ClumpTemplate):
     x = (r[:, None] ** 3 * c).sum(axis=0) / (r**3).sum()
     best = f(x)
     scale = float(np.ptp(np.vstack([c - r[:, None], c + r[:, None]]), axis=0).max())
+    cons = {"type": "ineq", "fun": lambda z: z[3] - np.linalg.norm(c - z[:3], axis=1) - r}
+    res = minimize(lambda z: z[3], np.r_[x, best], jac=lambda z: np.array([0.0, 0.0, 0.0, 1.0]),
+                   constraints=[cons], method="SLSQP", options=dict(ftol=1e-14 * scale, maxiter=500))
+    if f(res.x[:3]) < best:
+        x, best = res.x[:3].copy(), f(res.x[:3])
+    step = 0.1 * scale
     for _ in range(20):
-        simplex = np.vstack([x, x + 0.1 * scale * np.eye(3)])
+        simplex = np.vstack([x, x + step * np.eye(3)])
         res = minimize(f, x, method="Nelder-Mead",
-                       options=dict(xatol=1e-12 * scale, fatol=1e-14 * scale, maxiter=20000,
+                       options=dict(xatol=1e-13 * scale, fatol=1e-15 * scale, maxiter=20000,
                                     initial_simplex=simplex))
         if res.fun < best - 1e-15 * scale:
             x, best = res.x, float(res.fun)
-        else:
+        elif step < 1e-6 * scale:
             break
-        scale *= 0.1
+        step *= 0.1
     return x, 2.0 * best
 
 

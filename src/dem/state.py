@@ -20,7 +20,7 @@ Pairs = namedtuple("Pairs", "chunk_rows row_start pj state fs n mr")
 
 #: static wall geometry (wall frame): planes, tiled triangles, base topology, grids.
 Geometry = namedtuple("Geometry", "pl_p0 pl_n pl_wall tr_v tr_n tr_wall tr_base tb_edges tb_verts "
-                                  "edge_tris edge_verts vt_start vt_tris feat_wall "
+                                  "edge_t vd_start vd_dir feat_wall "
                                   "tg_origin tg_size tg_n tg_off tg_cstart tg_tri")
 
 #: wall motion and loads (Nw).

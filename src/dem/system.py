@@ -304,6 +304,15 @@ class System:
         return float(np.min(rad * np.sqrt(rho / E)))
 
     # ------------------------------------------------------------------ finalize
+    _RUNTIME = ("B", "M", "P", "G", "WS", "WR", "WK", "C", "S", "BUF")
+
+    def __getattr__(self, name):
+        # runtime arrays exist after finalization; build them on first access
+        if name in System._RUNTIME and not self.__dict__.get("_ready", True):
+            self._finalize()
+            return self.__dict__[name]
+        raise AttributeError(name)
+
     def _ensure_ready(self):
         if not self._ready:
             self._finalize()
@@ -412,7 +421,7 @@ class System:
         nw = len(self.walls)
         pl_p0, pl_n, pl_wall = [], [], []
         tr_v, tr_wall, tr_base = [], [], []
-        tb_e, tb_v, e_t, e_v, vt_s, vt_t, feat_wall_f, feat_wall_e, feat_wall_v = ([] for _ in range(9))
+        tb_e, tb_v, e_t, vd_s, vd_d, feat_wall_f, feat_wall_e, feat_wall_v = ([] for _ in range(8))
         grids = []
         nb_off = ne_off = nv_off = 0
         reach = self._r_max + (self._skin_user or 0.5 * float(self.M.rad.min())) * 1.0
@@ -433,12 +442,9 @@ class System:
             tr_base.append(base + nb_off)
             tb_e.append(top.tri_edges + ne_off)
             tb_v.append(top.tri_verts + nv_off)
-            et = top.edge_tris.copy()
-            et[et >= 0] += nb_off
-            e_t.append(et)
-            e_v.append(top.edge_verts + nv_off)
-            vt_s.append(top.vt_start[:-1] + sum(len(a) for a in vt_t))
-            vt_t.append(top.vt_tris + nb_off)
+            e_t.append(top.edge_t)
+            vd_s.append(top.vd_start[:-1] + sum(len(a) for a in vd_d))
+            vd_d.append(top.vd_dir)
             feat_wall_f.append(np.full(len(g.faces), wi))
             feat_wall_e.append(np.full(len(top.edge_tris), wi))
             feat_wall_v.append(np.full(top.n_verts, wi))
@@ -448,7 +454,10 @@ class System:
             nv_off += top.n_verts
 
         def cat(lst, shape, dtype=float):
-            return np.ascontiguousarray(np.concatenate(lst).astype(dtype)) if lst else np.zeros(shape, dtype)
+            if not lst:
+                return np.zeros(shape, dtype)
+            return np.ascontiguousarray(np.concatenate([np.reshape(a, (-1,) + shape[1:]) for a in lst])
+                                        .astype(dtype))
 
         tri_all = cat(tr_v, (0, 9))
         if len(tri_all):
@@ -457,8 +466,8 @@ class System:
             nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
         else:
             nrm = np.zeros((0, 3))
-        vt_start = np.concatenate(vt_s + [[sum(len(a) for a in vt_t)]]).astype(np.int64) if vt_t \
-            else np.zeros(1, np.int64)
+        n_vd = sum(len(a) for a in vd_d)
+        vd_start = np.concatenate(vd_s + [[n_vd]]).astype(np.int64) if vd_d else np.zeros(1, np.int64)
         feat_wall = np.concatenate([np.asarray(pl_wall, np.int64)]
                                    + [np.concatenate(x) if x else np.zeros(0, np.int64)
                                       for x in (feat_wall_f, feat_wall_e, feat_wall_v)]).astype(np.int64)
@@ -487,8 +496,8 @@ class System:
         self.G = Geometry(cat(pl_p0, (0, 3)), cat(pl_n, (0, 3)), cat(pl_wall, (0,), np.int64),
                           tri_all, np.ascontiguousarray(nrm), cat(tr_wall, (0,), np.int64),
                           cat(tr_base, (0,), np.int64), cat(tb_e, (0, 3), np.int64),
-                          cat(tb_v, (0, 3), np.int64), cat(e_t, (0, 2), np.int64),
-                          cat(e_v, (0, 2), np.int64), vt_start, cat(vt_t, (0,), np.int64),
+                          cat(tb_v, (0, 3), np.int64), cat(e_t, (0, 6)),
+                          vd_start, cat(vd_d, (0, 3)),
                           np.ascontiguousarray(feat_wall if len(feat_wall) else np.zeros(1, np.int64)),
                           tg_origin, tg_size, tg_n, tg_off,
                           np.ascontiguousarray(np.concatenate(cstart)).astype(np.int64),

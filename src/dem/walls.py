@@ -155,8 +155,10 @@ class MeshTopology:
     tri_edges: np.ndarray  # (nf, 3) edge ids of edges ab, bc, ca
     edge_tris: np.ndarray  # (ne, 2) adjacent faces (-1 if boundary)
     edge_verts: np.ndarray  # (ne, 2)
-    vt_start: np.ndarray  # (nv+1,) CSR vertex -> faces
-    vt_tris: np.ndarray
+    edge_t: np.ndarray  # (ne, 6) unit in-face directions perpendicular to the edge, into
+    #                      each adjacent face (zeros where there is no face)
+    vd_start: np.ndarray  # (nv+1,) CSR vertex -> unit directions along its incident edges
+    vd_dir: np.ndarray  # (k, 3)
     n_verts: int = 0
 
 
@@ -184,8 +186,18 @@ def mesh_topology(mesh: TriangleMesh, period) -> MeshTopology:
     tri_edges = np.empty_like(tv)
     edge_tris = []
     edge_verts = []
+    edge_t = []
+    vdirs = [[] for _ in range(nv)]
     for f, (ia, ib, ic) in enumerate(mesh.faces):
         for k, (p, q) in enumerate(((ia, ib), (ib, ic), (ic, ia))):
+            other = (ia, ib, ic)[(k + 2) % 3]
+            u = v[q] - v[p]
+            u /= np.linalg.norm(u)
+            t = v[other] - v[p]
+            t -= (t @ u) * u
+            t /= np.linalg.norm(t)
+            vdirs[vid[p]].append(u)
+            vdirs[vid[q]].append(-u)
             a, b = vid[p], vid[q]
             dvec = np.round((v[q] - v[p]) / tol).astype(np.int64)
             if (a, b) > (b, a) or (a == b and tuple(dvec) < tuple(-dvec)):
@@ -197,19 +209,20 @@ def mesh_topology(mesh: TriangleMesh, period) -> MeshTopology:
                 edge_ids[key] = e
                 edge_tris.append([f, -1])
                 edge_verts.append([a, b])
+                edge_t.append(np.concatenate([t, np.zeros(3)]))
             else:
                 if edge_tris[e][1] != -1:
                     raise ValueError(f"mesh edge between vertices {a} and {b} is shared by more "
                                      "than two triangles (non-manifold surface)")
                 edge_tris[e][1] = f
+                edge_t[e][3:] = t
             tri_edges[f, k] = e
-    order = np.argsort(tv.ravel(), kind="stable")
-    counts = np.bincount(tv.ravel(), minlength=nv)
-    vt_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    vt_tris = (order // 3).astype(np.int64)
+    vd_start = np.concatenate([[0], np.cumsum([len(d) for d in vdirs])]).astype(np.int64)
+    vd_dir = np.array([u for d in vdirs for u in d], float).reshape(-1, 3)
     return MeshTopology(tv.astype(np.int64), tri_edges.astype(np.int64),
                         np.array(edge_tris, np.int64).reshape(-1, 2),
-                        np.array(edge_verts, np.int64).reshape(-1, 2), vt_start, vt_tris, nv)
+                        np.array(edge_verts, np.int64).reshape(-1, 2),
+                        np.array(edge_t, float).reshape(-1, 6), vd_start, vd_dir, nv)
 
 
 def tile_mesh(mesh: TriangleMesh, period, reach: float):

@@ -1,7 +1,47 @@
 """Numba kernels of the DEM.  Only this sub-package uses numba.
 
 Every kernel is a top-level ``@njit(**JIT)`` (or ``**JIT_PAR``) function on
-C-contiguous float64/int64 arrays and scalars: no classes, dicts or closures.
+C-contiguous float64/int64 arrays, scalars and namedtuples of them: no classes,
+dicts or closures.
+
+Numba's on-disk cache does not notice when a kernel in *another* file changes (a
+cached caller keeps the old callee).  The cache directory is therefore keyed by a
+hash of all kernel sources, so any edit (or upgrade) recompiles everything once.
 """
+import hashlib
+import os
+from pathlib import Path
+
+import numba
+
+
+def _cache_dir() -> str:
+    here = Path(__file__).parent
+    h = hashlib.sha1()
+    for p in sorted(here.glob("*.py")):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    tag = f"dembc-{h.hexdigest()[:12]}"
+    base = os.environ.get("NUMBA_CACHE_DIR")
+    if base:
+        return str(Path(base) / tag)
+    target = here / "__pycache__" / tag
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+        for old in target.parent.glob("dembc-*"):  # caches of earlier kernel versions
+            if old != target:
+                import shutil
+
+                shutil.rmtree(old, ignore_errors=True)
+        probe = target / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+        return str(target)
+    except OSError:  # read-only install: fall back to the user's cache
+        return str(Path(os.path.expanduser("~/.cache/dembc")) / tag)
+
+
+numba.config.CACHE_DIR = _cache_dir()
+
 JIT = dict(cache=True, fastmath=False, nogil=True, error_model="numpy")
 JIT_PAR = dict(JIT, parallel=True)

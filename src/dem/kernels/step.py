@@ -84,7 +84,7 @@ def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock):
             wall_forces(WR.chunk_r, WR.rows, WR.start, WR.feat,
                         M.x, M.lever, M.rad, M.body, M.mat, B.v, B.w,
                         G.pl_p0, G.pl_n, G.pl_wall, G.tr_v, G.tr_n, G.tr_wall, G.tr_base,
-                        G.tb_edges, G.tb_verts, G.edge_tris, G.edge_verts, G.vt_start, G.vt_tris,
+                        G.tb_edges, G.tb_verts, G.edge_t, G.vd_start, G.vd_dir,
                         WS.disp, WS.vel, WS.mat, WS.radf, WS.origin, G.feat_wall,
                         WR.key, WR.rec,
                         C.E, C.nu, C.tanphi, C.roll_on, C.roll_beta, C.roll_eta,

@@ -6,9 +6,10 @@ period on each side so that seams are ordinary shared edges).
 
 Feature keys (history keys): plane p -> p; face of base triangle t -> Np + t;
 edge e -> Np + NB + e; vertex v -> Np + NB + NE + v.  A sphere touching several
-features of one mesh keeps a face contact, drops edge contacts adjacent to a
-touched face, and drops vertex contacts adjacent to a touched face or edge; equal
-keys (a shared edge seen from both faces) count once.  So a sphere on a flat
+features of one mesh keeps only contacts whose closest point is a local minimum of
+the distance over the surface (an edge contact is dropped when the sphere centre
+lies in front of an adjacent face, a vertex contact when it lies ahead along an
+incident edge); equal keys (a shared edge seen from both faces) count once.  So a sphere on a flat
 facet pair, in a valley or on a ridge gets the force of the equivalent analytic
 surface.  When a contact moves onto an adjacent feature (its contact point moves
 by less than the sphere radius), the shear-force history is carried over.
@@ -197,7 +198,7 @@ def remap_slots(old_rows, old_key, old_rec, new_rows, new_key, new_rec):
 def wall_forces(chunk_r, rows, rstart, feat,
                 x, lever, rad, mbody, mmat, bvel, bangvel,
                 pl_p0, pl_n, pl_wall, tr_v, tr_n, tr_wall, tr_base,
-                tb_edges, tb_verts, edge_tris, edge_verts, vt_start, vt_tris,
+                tb_edges, tb_verts, edge_t, vd_start, vd_dir,
                 w_disp, w_vel, w_mat, w_radf, w_origin, feat_wall,
                 slot_key, slot_rec,
                 mat_E, mat_nu, tanphi, roll_on, roll_beta, roll_eta,
@@ -216,7 +217,7 @@ def wall_forces(chunk_r, rows, rstart, feat,
     nchunk = chunk_r.shape[0] - 1
     npl = pl_p0.shape[0]
     nb = tb_edges.shape[0]
-    ne = edge_tris.shape[0]
+    ne = edge_t.shape[0]
     nslot = slot_key.shape[1]
     for ch in prange(nchunk):
         for row in range(chunk_r[ch], chunk_r[ch + 1]):
@@ -311,32 +312,44 @@ def wall_forces(chunk_r, rows, rstart, feat,
                 sc_geo[ch, m, 6] = qz
                 sc_geo[ch, m, 7] = 1.0
                 m += 1
-            # ---- eliminate edges next to touched faces, vertices next to touched faces/edges
+            # ---- keep only local minima of the distance over the surface: an edge contact
+            # is dropped if moving into an adjacent face brings the surface closer, a vertex
+            # contact if moving along an incident edge does
             for a in range(m):
-                if sc_int[ch, a, 0] == EDGE:
+                typ = sc_int[ch, a, 0]
+                if typ == EDGE:
                     e = sc_int[ch, a, 1]
-                    for b in range(m):
-                        if sc_int[ch, b, 0] == FACE and (sc_int[ch, b, 1] == edge_tris[e, 0]
-                                                         or sc_int[ch, b, 1] == edge_tris[e, 1]):
+                    ex = sc_geo[ch, a, 0]
+                    ey = sc_geo[ch, a, 1]
+                    ez = sc_geo[ch, a, 2]
+                    for h in range(2):
+                        if (ex * edge_t[e, 3 * h] + ey * edge_t[e, 3 * h + 1]
+                                + ez * edge_t[e, 3 * h + 2]) > 1e-9:
+                            sc_geo[ch, a, 7] = 0.0
+                elif typ == VERTEX:
+                    v = sc_int[ch, a, 1]
+                    ex = sc_geo[ch, a, 0]
+                    ey = sc_geo[ch, a, 1]
+                    ez = sc_geo[ch, a, 2]
+                    for z in range(vd_start[v], vd_start[v + 1]):
+                        if ex * vd_dir[z, 0] + ey * vd_dir[z, 1] + ez * vd_dir[z, 2] > 1e-9:
                             sc_geo[ch, a, 7] = 0.0
                             break
+            # the same contact point reached through two features (a projection exactly on a
+            # shared edge or vertex): keep one, preferring the face
             for a in range(m):
-                if sc_int[ch, a, 0] == VERTEX:
-                    v = sc_int[ch, a, 1]
-                    for b in range(m):
-                        if sc_geo[ch, b, 7] == 0.0:
-                            continue
-                        tb = sc_int[ch, b, 0]
-                        if tb == FACE:
-                            for z in range(vt_start[v], vt_start[v + 1]):
-                                if vt_tris[z] == sc_int[ch, b, 1]:
-                                    sc_geo[ch, a, 7] = 0.0
-                        elif tb == EDGE:
-                            e = sc_int[ch, b, 1]
-                            if edge_verts[e, 0] == v or edge_verts[e, 1] == v:
-                                sc_geo[ch, a, 7] = 0.0
-                        if sc_geo[ch, a, 7] == 0.0:
+                if sc_geo[ch, a, 7] == 0.0:
+                    continue
+                for b in range(a):
+                    if sc_geo[ch, b, 7] == 0.0 or sc_int[ch, b, 2] != sc_int[ch, a, 2]:
+                        continue
+                    d2 = ((sc_geo[ch, a, 4] - sc_geo[ch, b, 4]) ** 2 + (sc_geo[ch, a, 5] - sc_geo[ch, b, 5]) ** 2
+                          + (sc_geo[ch, a, 6] - sc_geo[ch, b, 6]) ** 2)
+                    if d2 < 1e-18 * r * r:
+                        if sc_int[ch, a, 0] >= sc_int[ch, b, 0]:
+                            sc_geo[ch, a, 7] = 0.0
                             break
+                        sc_geo[ch, b, 7] = 0.0
             # ---- match history slots by key, then by proximity (same wall, adjacent feature)
             # slot status: 0 empty, 1 occupied not yet matched, 2 matched, 3 fresh this step
             for s_ in range(nslot):

@@ -1,0 +1,96 @@
+"""Grain sizes and random loose packings.
+
+Grain-size distribution of the paper: diameters uniform *by number* in
+[d_min, d_max] = [0.25, 0.75] mm (d50 = 0.5 mm); for clumps the sampled diameter is
+the volume-equivalent diameter d_eq of the grain (see ``dem.clumps``).
+
+``random_spheres`` places non-overlapping spheres by random sequential addition
+(a cell grid, numpy only), reproducibly for a given seed.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def sample_diameters(n: int, d_min: float, d_max: float, rng) -> np.ndarray:
+    """n diameters uniform by number in [d_min, d_max] (m)."""
+    if not (np.isfinite(d_min) and np.isfinite(d_max)) or d_min <= 0:
+        raise ValueError(f"d_min = {d_min} m must be a finite number > 0")
+    if d_min > d_max:
+        raise ValueError(f"d_min = {d_min} m must not exceed d_max = {d_max} m")
+    if n < 0:
+        raise ValueError(f"number of grains {n} must be >= 0")
+    return rng.uniform(d_min, d_max, n)
+
+
+def mean_grain_volume(d_min: float, d_max: float) -> float:
+    """E[pi d^3/6] for d uniform in [d_min, d_max] (m^3)."""
+    if d_max == d_min:
+        return np.pi / 6 * d_min ** 3
+    return np.pi / 6 * (d_max ** 4 - d_min ** 4) / (4 * (d_max - d_min))
+
+
+def random_spheres(radii, lo, hi, period=(0, 0, 0), seed=0, max_tries=200, gap=0.0):
+    """Random sequential addition of spheres with the given radii inside the box [lo, hi].
+
+    Periodic axes (period > 0) use [0, period) and minimum-image distances; elsewhere
+    the sphere must lie fully inside [lo, hi].  Larger spheres are placed first.
+    Returns positions (N, 3) in the order of ``radii``.  Raises ValueError when a
+    sphere cannot be placed in ``max_tries`` attempts (box too full).
+    """
+    rng = np.random.default_rng(seed)
+    radii = np.asarray(radii, float)
+    lo = np.asarray(lo, float)
+    hi = np.asarray(hi, float)
+    period = np.asarray(period, float)
+    n = len(radii)
+    pos = np.full((n, 3), np.nan)
+    if n == 0:
+        return pos
+    rmax = radii.max()
+    h = 2 * rmax + gap
+    span = np.where(period > 0, period, hi - lo)
+    origin = np.where(period > 0, 0.0, lo)
+    if np.any(span <= 0):
+        raise ValueError(f"empty box: lo = {lo.tolist()}, hi = {hi.tolist()}")
+    ncell = np.maximum(1, np.floor(span / h)).astype(int)
+    size = span / ncell
+    grid: dict = {}
+    order = np.argsort(-radii, kind="stable")
+    for k in order:
+        r = radii[k]
+        a = np.where(period > 0, 0.0, lo + r)
+        b = np.where(period > 0, period, hi - r)
+        if np.any(b < a):
+            raise ValueError(f"sphere of radius {r:.4g} m does not fit in the box")
+        for _ in range(max_tries):
+            p = a + rng.random(3) * (b - a)
+            c = np.floor((p - origin) / size).astype(int)
+            ok = True
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    for dz in (-1, 0, 1):
+                        cc = c + (dx, dy, dz)
+                        cc = np.where(period > 0, np.mod(cc, ncell), cc)
+                        for j in grid.get(tuple(cc), ()):
+                            d = pos[j] - p
+                            d = np.where(period > 0, d - period * np.round(d / np.where(period > 0, period, 1)), d)
+                            if d @ d < (r + radii[j] + gap) ** 2:
+                                ok = False
+                                break
+                        if not ok:
+                            break
+                    if not ok:
+                        break
+                if not ok:
+                    break
+            if ok:
+                pos[k] = p
+                c = np.minimum(c, ncell - 1)
+                grid.setdefault(tuple(np.where(period > 0, np.mod(c, ncell), c)), []).append(k)
+                break
+        else:
+            placed = int(np.sum(~np.isnan(pos[:, 0])))
+            raise ValueError(f"could not place sphere {placed + 1} of {n} (radius {r:.4g} m) after "
+                             f"{max_tries} tries: the box is too full for a loose random packing")
+    return pos

@@ -1,0 +1,429 @@
+"""DEM core: contact law, integration, neighbours, walls (issue 2).  Damping off unless stated."""
+import math
+
+import numpy as np
+import pytest
+
+from dem.materials import ContactModel, Material
+from dem.packing import random_spheres
+from dem.system import SimulationError, System
+from dem.walls import Plane, TriangleMesh, rectangle, saw_tooth
+
+G = 9.81
+E_C = 300e6
+RHO = 2600.0
+
+
+def sphere_mass(r, rho=RHO):
+    return rho * 4.0 / 3.0 * math.pi * r ** 3
+
+
+def _active(s):
+    return int(np.count_nonzero(s.P.state))
+
+
+# --------------------------------------------------------------------------- contact law
+def test_head_on_collision_duration_and_restitution():
+    r, v0 = 1e-3, 0.05
+    s = System(gravity=(0, 0, 0), damping=0.0, threads=1)
+    g = s.add_material(Material(friction_deg=26.0))
+    s.add_spheres([[0, 0, 0], [2 * r + 1e-6, 0, 0]], r, g, v=[[v0, 0, 0], [-v0, 0, 0]])
+    s._ensure_ready()
+    kn = E_C * r  # E_c 2 r r / (2 r)
+    T = math.pi * math.sqrt(0.5 * sphere_mass(r) / kn)
+    s.S = s.S._replace(dt=T / 400)
+    steps_in_contact = 0
+    for _ in range(5000):
+        s.run(1)
+        if _active(s):
+            steps_in_contact += 1
+        elif steps_in_contact:
+            break
+    duration = steps_in_contact * s.dt
+    assert duration == pytest.approx(T, rel=0.01)
+    e = (s.B.v[1, 0] - s.B.v[0, 0]) / (2 * v0)
+    assert e == pytest.approx(1.0, abs=1e-3)
+
+
+def _fcc_packing(ncell, r, overlap, seed):
+    a = 2 * math.sqrt(2) * r * (1 - overlap)  # nearest neighbours at a/sqrt(2) = 2 r (1 - overlap)
+    base = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]])
+    cells = np.array([(i, j, k) for i in range(ncell) for j in range(ncell) for k in range(ncell)])
+    x = ((cells[:, None, :] + base[None]) * a).reshape(-1, 3) + 0.25 * a
+    rng = np.random.default_rng(seed)
+    L = ncell * a
+    return np.mod(x, L), L, rng
+
+
+def test_frictionless_packing_conserves_energy():
+    r = 5e-4
+    x, L, rng = _fcc_packing(4, r, 0.01, seed=3)
+    s = System(period=(L, L, L), gravity=(0, 0, 0), damping=0.0, dt_safety=0.1, threads=1)
+    g = s.add_material(Material(friction_deg=0.0))
+    radii = r * (1 + 0.02 * rng.uniform(-1, 1, len(x)))
+    s.add_spheres(x, radii, g, v=rng.normal(0, 0.02, (len(x), 3)))
+    s.run(50)
+    e0 = s.kinetic_energy() + s.elastic_energy()
+    es = []
+    for _ in range(20):
+        s.run(500)
+        es.append(s.kinetic_energy() + s.elastic_energy())
+    assert s.step == 10050
+    assert _active(s) > 2 * len(x)  # dense: many contacts throughout
+    assert np.max(np.abs(np.array(es) / e0 - 1)) < 5e-3
+
+
+def test_linear_momentum_conserved_to_round_off():
+    r = 5e-4
+    x, L, rng = _fcc_packing(3, r, 0.01, seed=4)
+    s = System(period=(L, L, L), gravity=(0, 0, 0), damping=0.0, threads=2)
+    g = s.add_material(Material(friction_deg=26.0))
+    radii = r * (1 + 0.02 * rng.uniform(-1, 1, len(x)))
+    s.add_spheres(x, radii, g, v=rng.normal(0, 0.05, (len(x), 3)), w=rng.normal(0, 50, (len(x), 3)))
+    s._ensure_ready()
+    p0 = (s.B.m[:, None] * s.B.v).sum(0)
+    s.run(3000)
+    p1 = (s.B.m[:, None] * s.B.v).sum(0)
+    pscale = np.sum(s.B.m * np.linalg.norm(s.B.v, axis=1))
+    assert _active(s) > 3 * len(x)
+    assert np.abs(s.P.fs).max() > 0  # friction active
+    assert np.all(np.abs(p1 - p0) < 1e-12 * pscale)
+
+
+def _sphere_on_plane(mu, v0, r=1e-3, damping=0.0):
+    s = System(gravity=(0, 0, -G), damping=damping, dt_safety=0.2, threads=1)
+    g = s.add_material(Material(friction_deg=math.degrees(math.atan(mu))))
+    kn = 4.0 / 3.0 * E_C * r  # facet convention, R_w = 2 r
+    z = r - sphere_mass(r) * G / kn  # static equilibrium overlap
+    s.add_spheres([[0, 0, z]], r, g, v=[[v0, 0, 0]])
+    s.add_wall("ground", Plane((0, 0, 0), (0, 0, 1)), g)
+    return s
+
+
+def test_sliding_sphere_ends_rolling_at_five_sevenths():
+    v0, mu, r = 0.2, 0.3, 1e-3
+    s = _sphere_on_plane(mu, v0, r)
+    t_slip = 2 * v0 / (7 * mu * G)  # sliding phase duration
+    s.run(int(1.5 * t_slip / s.dt))
+    vs, ws = [], []
+    for _ in range(400):
+        s.run(5)
+        vs.append(s.B.v[0, 0])
+        ws.append(s.B.w[0, 1])
+    v = np.mean(vs)
+    assert v == pytest.approx(5 / 7 * v0, rel=0.01)
+    assert np.mean(ws) * r == pytest.approx(v, rel=0.01)  # rolling without slip, w_y r = v
+
+
+def _incline(theta_deg, mu, r=1e-3):
+    th = math.radians(theta_deg)
+    down = np.array([math.cos(th), 0, -math.sin(th)])  # down-slope unit vector
+    nrm = np.array([math.sin(th), 0, math.cos(th)])
+    mesh = rectangle(-0.05 * down - 0.01 * np.array([0, 1, 0]), 0.2 * down, (0, 0.02, 0), 4, 2)
+    s = System(gravity=(0, 0, -G), damping=0.0, dt_safety=0.2, threads=1)
+    g = s.add_material(Material(friction_deg=math.degrees(math.atan(mu))))
+    kn = 4.0 / 3.0 * E_C * r
+    h = r - sphere_mass(r) * G * math.cos(th) / kn
+    s.add_spheres([h * nrm + 0.0003 * down], r, g)
+    s.add_wall("slope", mesh, g)
+    return s, down
+
+
+@pytest.mark.parametrize("theta,mu,mode", [(20.0, 0.3, "roll"), (30.0, 0.1, "slide")])
+def test_sphere_on_inclined_facet(theta, mu, mode):
+    s, down = _incline(theta, mu)
+    th = math.radians(theta)
+    assert (mu >= 2 / 7 * math.tan(th)) == (mode == "roll")
+    a_exp = 5 / 7 * G * math.sin(th) if mode == "roll" else G * (math.sin(th) - mu * math.cos(th))
+    s.run(200)
+    t, v = [], []
+    for _ in range(30):
+        s.run(100)
+        t.append(s.time)
+        v.append(s.B.v[0] @ down)
+    a = np.polyfit(t, v, 1)[0]
+    assert a == pytest.approx(a_exp, rel=0.01)
+
+
+# --------------------------------------------------------------------------- walls
+def _static_wall_force(mesh_or_plane, pos, r=5e-4, period=(0, 0, 0)):
+    """Force of a wall on a sphere held at ``pos`` (one evaluation, frictionless)."""
+    s = System(period=period, gravity=(0, 0, 0), damping=0.0, threads=1)
+    g = s.add_material(Material(friction_deg=0.0))
+    s.add_spheres([pos], r, g)
+    walls = mesh_or_plane if isinstance(mesh_or_plane, list) else [mesh_or_plane]
+    for k, w in enumerate(walls):
+        s.add_wall(f"w{k}", w, g)
+    s.run(1)
+    return s.B.F[0].copy(), s
+
+
+def _plane_force(point, normal, pos, r=5e-4):
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    L = (np.asarray(pos) - point) @ n
+    return max(r - L, 0.0) * 4 / 3 * E_C * r * n
+
+
+def test_saw_tooth_valley_and_ridge_equal_analytic_planes():
+    d50, Rn, r = 5e-4, 1.0, 5e-4
+    D = 4e-3
+    mesh = saw_tooth(Rn, d50, 0.0, 6e-3, D, ny=3)
+    hg = Rn * d50
+    # valley at x = 2 s_g = 2 mm: flanks through (2mm, 0) with inclination 45 deg
+    xv = 2e-3
+    a = math.atan(Rn)
+    for depth in (0.005, 0.02):
+        z = (r * (1 - depth)) / math.cos(a)  # centre on the valley axis touching both flanks
+        pos = np.array([xv, 1.3e-3, z])
+        F, s = _static_wall_force(mesh, pos, period=(0, D, 0))
+        n_left = np.array([math.sin(a), 0, math.cos(a)])   # flank descending into the valley from the left
+        n_right = np.array([-math.sin(a), 0, math.cos(a)])
+        Fa = _plane_force([xv, 0, 0], n_left, pos) + _plane_force([xv, 0, 0], n_right, pos)
+        assert np.allclose(F, Fa, rtol=1e-10, atol=1e-12 * np.abs(Fa).max())
+        assert s.WS.ncontact[0] == 2
+    # ridge (tip) at x = 2.5 mm: sphere right above touches the ridge line only once
+    xr = 2.5e-3
+    for y in (0.0, 1e-3, 4e-3 / 3):  # mid-strip, and exactly on internal/seam edges
+        pos = np.array([xr, y, hg + 0.99 * r])
+        F, s = _static_wall_force(mesh, pos, period=(0, D, 0))
+        Fa = 0.01 * r * 4 / 3 * E_C * r * np.array([0, 0, 1.0])
+        assert np.allclose(F, Fa, rtol=1e-9, atol=1e-12)
+        assert s.WS.ncontact[0] == 1
+
+
+def test_facet_force_continuous_across_ridge_and_edges():
+    """Scan a sphere across a ridge and along a flank: force = closest-point law of the profile."""
+    d50, Rn, r = 5e-4, 0.5, 5e-4
+    D = 4e-3
+    mesh = saw_tooth(Rn, d50, 0.0, 6e-3, D, ny=4)
+    xs = np.linspace(2.1e-3, 2.9e-3, 33)
+    prof_x = np.array([2e-3, 2.5e-3, 3e-3])
+    prof_z = np.array([0.0, Rn * d50, 0.0])
+    for x in xs:
+        z = 0.55e-3
+        pos = np.array([x, 0.77e-3, z])
+        F, _ = _static_wall_force(mesh, pos, period=(0, D, 0))
+        # analytic: nearest point on the 2D polyline (each segment and the shared tip once)
+        best = None
+        for k in range(2):
+            p0 = np.array([prof_x[k], prof_z[k]])
+            p1 = np.array([prof_x[k + 1], prof_z[k + 1]])
+            t = np.clip((np.array([x, z]) - p0) @ (p1 - p0) / ((p1 - p0) @ (p1 - p0)), 0, 1)
+            q = p0 + t * (p1 - p0)
+            d = np.hypot(x - q[0], z - q[1])
+            if best is None or d < best[0]:
+                best = (d, q)
+        d, q = best
+        # valley-free region: only one feature can touch; its force is along the closest-point normal
+        U = max(r - d, 0)
+        nvec = np.array([x - q[0], 0, z - q[1]]) / d
+        Fa = U * 4 / 3 * E_C * r * nvec
+        assert np.allclose(F, Fa, rtol=1e-9, atol=1e-9 * max(np.abs(Fa).max(), 1e-9))
+
+
+def test_flat_facets_count_shared_edges_and_vertices_once():
+    mesh = rectangle((0, 0, 0), (4e-3, 0, 0), (0, 4e-3, 0), 4, 4)  # 32 triangles, 1 mm cells
+    r = 5e-4
+    for x, y in ((1e-3, 1e-3), (1e-3, 1.5e-3), (1.25e-3, 1.25e-3), (2.0e-3, 2.3e-3)):
+        pos = np.array([x, y, 0.98 * r])
+        F, s = _static_wall_force(mesh, pos)
+        Fa = _plane_force(np.zeros(3), (0, 0, 1), pos)
+        assert np.allclose(F, Fa, rtol=1e-10)
+        assert s.WS.ncontact[0] == 1
+
+
+def test_mesh_from_file_round_trip(tmp_path):
+    import meshio
+
+    from dem.walls import mesh_from_file
+
+    mesh = saw_tooth(1.0, 5e-4, 0, 4e-3, 2e-3, ny=2)
+    path = tmp_path / "teeth.stl"
+    meshio.write(str(path), meshio.Mesh(mesh.vertices * 1e3, [("triangle", mesh.faces)]))
+    back = mesh_from_file(path, scale=1e-3)
+    pos = np.array([1e-3, 0.7e-3, 0.3e-3])
+    F1, _ = _static_wall_force(mesh, pos)
+    F2, _ = _static_wall_force(back, pos)
+    assert np.allclose(F1, F2, rtol=1e-6)
+
+
+def test_periodic_contact_equals_interior_contact():
+    r, L = 5e-4, 6e-3
+    out = []
+    for y0 in (3e-3, L - 0.4e-3):  # second pair straddles y = L
+        s = System(period=(0, L, 0), gravity=(0, 0, 0), damping=0.0, threads=1)
+        g = s.add_material(Material(friction_deg=26.0))
+        ya, yb = y0, (y0 + 1.98 * r) % L
+        s.add_spheres([[1e-3, ya, 1e-3], [1.1e-3, yb, 1.05e-3]], r, g,
+                      v=[[0.01, 0.002, 0], [-0.01, 0, 0.003]], w=[[1, 2, 3], [0, -1, 0]])
+        s.run(3)
+        out.append((s.B.F.copy(), s.B.T.copy(), s.P.fs.copy()))
+    for a, b in zip(out[0], out[1]):
+        assert np.allclose(a, b, rtol=1e-9, atol=1e-15)
+    assert np.abs(out[0][2]).max() > 0  # shear history was active
+
+
+@pytest.mark.parametrize("period", [(0, 0, 0), (0, 3e-3, 0), (3e-3, 3e-3, 3e-3)])
+def test_neighbour_list_equals_brute_force(period):
+    from dem.kernels.neighbours import brute_force_pairs, build_pairs
+
+    rng = np.random.default_rng(7)
+    n = 1500
+    x = rng.uniform(0, 3e-3, (n, 3))
+    rad = rng.uniform(0.5e-4, 1.5e-4, n)
+    body = np.arange(n) // 2  # pairs of members share a body (clump-like): excluded
+    period = np.array(period, float)
+    skin = 3e-5
+    rs, pj = build_pairs(x, rad, body, period, skin, 2 * rad.max() + skin)
+    bi, bj = brute_force_pairs(x, rad, body, period, skin)
+    got = sorted(zip(np.repeat(np.arange(n), np.diff(rs)).tolist(), pj.tolist()))
+    assert got == sorted(zip(bi.tolist(), bj.tolist()))
+    assert len(got) > n  # non-trivial
+    assert all(np.all(np.diff(pj[rs[i]:rs[i + 1]]) > 0) for i in range(n))
+
+
+def test_history_survives_rebuild_bit_for_bit():
+    r, L = 5e-4, 6e-3
+    radii = np.random.default_rng(2).uniform(0.9, 1.1, 60) * r
+    x = random_spheres(radii, (0, 0, 0), (L, L, L), period=(L, L, L), seed=5)
+
+    def make():
+        s = System(period=(L, L, L), gravity=(0, 0, 0), damping=0.0, threads=1)
+        g = s.add_material(Material())
+        s.add_spheres(x, radii * 1.25, g, v=np.random.default_rng(3).normal(0, 0.1, (60, 3)))
+        return s
+
+    a, b = make(), make()
+    a.run(300)
+    b.run(150)
+    b._rebuild()  # forced extra rebuild halfway
+    b.run(150)
+    assert a.n_rebuilds < b.n_rebuilds
+    assert np.array_equal(a.B.x, b.B.x) and np.array_equal(a.B.w, b.B.w)
+
+
+def test_settled_packing_loads_the_plane_with_its_weight():
+    """Spheres with contact moments (free rolling on a flat floor never stops otherwise)."""
+    r = 5e-4
+    L = 5e-3
+    radii = np.random.default_rng(11).uniform(0.8, 1.2, 120) * r
+    x = random_spheres(radii, (0, 0, 1.2 * r), (L, L, 10e-3), period=(L, L, 0), seed=1)
+    s = System(period=(L, L, 0), gravity=(0, 0, -G), damping=0.4, threads=2)
+    g = s.add_material(Material(E_c=10e6, rolling=True))
+    s.add_spheres(x, radii, g)
+    w = s.add_wall("ground", Plane((0, 0, 0), (0, 0, 1)), g)
+    weight = s.B.m.sum() * G
+    s.run(200_000, callback=lambda s: np.abs(s.B.v).max() < 1e-7, every=5000)
+    assert np.abs(s.B.v).max() < 1e-7
+    Fz = -s.wall_force(w)[2]  # grains push the ground downwards
+    assert Fz == pytest.approx(weight, rel=1e-3)
+
+
+def _random_run(threads, seed=9):
+    r, L = 5e-4, 6e-3
+    rng = np.random.default_rng(seed)
+    radii = rng.uniform(0.8, 1.2, 80) * r
+    x = random_spheres(radii, (0, 0, 2 * r), (L, L, 7e-3), period=(L, L, 0), seed=seed)
+    s = System(period=(L, L, 0), gravity=(0, 0, -G), damping=0.08, threads=threads)
+    g = s.add_material(Material())
+    s.add_spheres(x, radii, g, v=rng.normal(0, 0.2, (80, 3)) - [0, 0, 1.5])
+    s.add_wall("ground", saw_tooth(1.0, 5e-4, 0, L, L), g)
+    s.seen = 0
+    s.run(2000, callback=lambda s: setattr(s, "seen", s.seen + _active(s) + s.WS.ncontact[0]), every=50)
+    return s
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_same_seed_and_threads_identical(threads):
+    a, b = _random_run(threads), _random_run(threads)
+    assert a.seen > 20  # sphere and wall contacts along the way
+    for name in ("x", "v", "w", "q"):
+        assert np.array_equal(getattr(a.B, name), getattr(b.B, name))
+
+
+def test_cundall_damping_amplitude_ratio():
+    r, alpha = 1e-3, 0.1
+    s = System(gravity=(0, 0, -G), damping=alpha, dt_safety=0.05, threads=1)
+    g = s.add_material(Material())
+    kn = 4 / 3 * E_C * r
+    m = sphere_mass(r)
+    z_eq = r - m * G / kn
+    A0 = 0.3 * m * G / kn  # stays in contact
+    s.add_spheres([[0, 0, z_eq + A0]], r, g)
+    s.add_wall("ground", Plane((0, 0, 0), (0, 0, 1)), g)
+    zs = []
+    for _ in range(30000):
+        s.run(1)
+        zs.append(s.B.x[0, 2] - z_eq)
+        if len(zs) > 3 and len([1 for k in range(1, len(zs) - 1)
+                                if (zs[k] - zs[k - 1]) * (zs[k + 1] - zs[k]) < 0]) >= 6:
+            break
+    zs = np.array(zs)
+    ext = [abs(zs[k]) for k in range(1, len(zs) - 1) if (zs[k] - zs[k - 1]) * (zs[k + 1] - zs[k]) < 0]
+    ratios = np.array(ext[1:]) / np.array(ext[:-1])
+    expected = math.sqrt((1 - alpha) / (1 + alpha))
+    assert len(ratios) >= 4
+    assert np.allclose(ratios, expected, rtol=5e-3)
+    assert np.all(s.B.x[0, 2] < r)  # in contact throughout (never lifted off)
+
+
+def test_free_spin_is_kept_exactly_with_damping_on():
+    s = System(gravity=(0, 0, 0), damping=0.08, threads=1)
+    g = s.add_material(Material())
+    s.add_spheres([[0, 0, 0]], 1e-3, g, w=[[10.0, -3.0, 2.0]])
+    s.run(1000)
+    assert np.array_equal(s.B.w[0], [10.0, -3.0, 2.0])
+    assert np.array_equal(s.B.v[0], [0.0, 0.0, 0.0])
+    assert s.B.theta[0, 0] == pytest.approx(10.0 * s.time, rel=1e-12)
+
+
+# --------------------------------------------------------------------------- bad input
+@pytest.mark.parametrize("kw,match", [
+    (dict(E_c=0.0), "E_c"), (dict(nu_c=0.0), "nu_c"), (dict(nu_c=1.5), "nu_c"),
+    (dict(friction_deg=-1.0), "friction"),
+])
+def test_bad_material_is_rejected(kw, match):
+    with pytest.raises(ValueError, match=match):
+        Material(**kw)
+
+
+def test_bad_system_input_is_rejected():
+    from dem.packing import sample_diameters
+
+    with pytest.raises(ValueError, match="d_min"):
+        sample_diameters(10, 0.75e-3, 0.25e-3, np.random.default_rng(0))
+    s = System(period=(0, 1e-2, 0), dt=1.0)
+    g = s.add_material(Material())
+    with pytest.raises(ValueError, match="outside the periodic cell"):
+        s.add_spheres([[0, 2e-2, 0]], 1e-3, g)
+    s.add_spheres([[0, 5e-3, 0]], 1e-3, g)
+    with pytest.raises(ValueError, match="exceeds the critical"):
+        s.run(1)
+    s2 = System(domain=((0, 0, 0), (1, 1, 1)))
+    g = s2.add_material(Material())
+    with pytest.raises(ValueError, match="outside the domain"):
+        s2.add_spheres([[0.5, 0.5, 2.0]], 1e-3, g)
+
+
+def test_runaway_stops_with_step_and_saves_last_good_state(tmp_path):
+    s = System(gravity=(0, 0, 0), damping=0.0, threads=1)
+    g = s.add_material(Material())
+    s.add_spheres([[0, 0, 0], [1.2e-3, 0, 0]], 1e-3, g)  # 80 % overlap: explodes
+    s.fail_path = str(tmp_path / "failed.npz")
+    with pytest.raises(SimulationError, match=r"step \d+") as err:
+        s.run(1000)
+    assert err.value.step >= 1
+    back = System.load(err.value.path)
+    assert back.step < err.value.step
+    assert np.all(np.isfinite(back.B.x))
+
+
+def test_save_load_continues_identically(tmp_path):
+    a = _random_run(1)
+    path = tmp_path / "state.npz"
+    a.save(path)
+    b = System.load(path)
+    a.run(500)
+    b.run(500)
+    for name in ("x", "v", "w", "q", "theta"):
+        assert np.array_equal(getattr(a.B, name), getattr(b.B, name))
