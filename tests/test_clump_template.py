@@ -196,6 +196,9 @@ def test_scaling_volume_d3_inertia_d5():
     assert mpd.volume == pytest.approx(mp1.volume * d**3, rel=1e-12)
     np.testing.assert_allclose(mpd.principal_moments, mp1.principal_moments * d**5, rtol=1e-10)
     np.testing.assert_allclose(mpd.volume_err, mp1.volume_err * d**3, rtol=1e-9)
+    sc = mp1.scaled(d)
+    assert sc.volume == pytest.approx(mpd.volume, rel=1e-12)
+    np.testing.assert_allclose(sc.inertia, mpd.inertia, rtol=1e-8, atol=1e-10 * np.abs(mpd.inertia).max())
     a, amp = C.principal_template(t, d_eq=1.0, n_points=2**16)
     b, bmp = C.principal_template(t, d_eq=2.0, n_points=2**16)
     np.testing.assert_allclose(b.centres, 2 * a.centres, rtol=1e-12, atol=1e-15)
@@ -341,6 +344,7 @@ def test_toml_and_csv_round_trip(tmp_path):
         ([[0, 0, 0]], [float("nan")], r"radius\[0\] = nan is not finite"),
         ([[0, float("nan"), 0]], [0.5], r"centre\[0\] = \[0.0, nan, 0.0\] is not finite"),
         (np.zeros((0, 3)), np.zeros(0), "at least one member"),
+        ([], [], "at least one member"),
         ([[0, 0]], [0.5], r"shape \(n, 3\)"),
         ([[0, 0, 0]], [0.5, 0.5], "radii must have shape"),
     ],

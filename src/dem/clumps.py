@@ -70,6 +70,8 @@ class ClumpTemplate:
             r = np.array(self.radii, dtype=np.float64, copy=True)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"ClumpTemplate {self.name!r}: centres/radii are not numeric: {exc}") from None
+        if c.size == 0 or r.size == 0:
+            raise ValueError(f"ClumpTemplate {self.name!r}: needs at least one member sphere, got 0")
         if c.ndim == 1 and c.size == 3:
             c = c.reshape(1, 3)
         r = r.reshape(-1) if r.ndim == 0 else r
