@@ -12,8 +12,9 @@ from collections import namedtuple
 Bodies = namedtuple("Bodies", "x v q w L m I flag first theta F T")
 
 #: member spheres (Ns): global position (= body position + lever), lever R(q) p,
-#: body-frame offset p, radius, owning body, material id, position at the last build.
-Members = namedtuple("Members", "x lever pb rad body mat x0")
+#: body-frame offset p, radius, owning body, material id, position at the last build,
+#: velocity (V + W x lever of the body) and spin (W of the body).
+Members = namedtuple("Members", "x lever pb rad body mat x0 v w")
 
 #: Verlet half list (CSR rows by member i, sorted by j) with per-pair history.
 Pairs = namedtuple("Pairs", "chunk_rows row_start pj state fs n mr")
@@ -38,7 +39,8 @@ Contact = namedtuple("Contact", "E nu tanphi roll_on roll_beta roll_eta stiff_mo
                                 "has_roll")
 
 #: scalars of the integrator.
-Scalars = namedtuple("Scalars", "skin dt period gravity damping mass_scale vmax")
+#: alias: spheres only, member arrays x, v, w are the body arrays x, v, w.
+Scalars = namedtuple("Scalars", "skin dt period gravity damping mass_scale vmax alias")
 
 #: per-chunk force buffers and per-body flags.
 Buffers = namedtuple("Buffers", "f t disp2 bad")

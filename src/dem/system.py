@@ -365,7 +365,10 @@ class System:
                         np.zeros((nb, 3)), np.zeros((nb, 3)))
         mx = bx[body] + lever
         x0 = mx.copy()
-        self.M = Members(mx, lever, pb, rad, body.astype(np.int64), mat, x0)
+        mvel = self.B.v[body] + np.cross(bw[body], lever)
+        self.M = Members(mx, lever, pb, rad, body.astype(np.int64), mat, x0, np.ascontiguousarray(mvel),
+                         np.ascontiguousarray(bw[body]))
+        self._alias_members()
         # materials
         nm = len(self.materials)
         E = np.array([m.E_c for m in self.materials])
@@ -396,7 +399,7 @@ class System:
                                  f"exceed 2 (2 r_max + skin) = {2 * (2 * r_max + skin):.4g} m")
         vmax = 0.1 * r_min / dt
         self.S = Scalars(float(skin), float(dt), self.period.copy(), self.gravity.copy(),
-                         self.damping, self.mass_scale, float(vmax))
+                         self.damping, self.mass_scale, float(vmax), bool(self._spheres_only))
         nch = self.threads
         self.BUF = Buffers(np.zeros((nch, len(rad), 3)), np.zeros((nch, len(rad), 3)),
                            np.zeros(nb), np.zeros(nb, np.int64))
@@ -414,6 +417,14 @@ class System:
         if keep is not None:
             self.M.x0[:len(keep["x0"])] = keep["x0"]
         self._rebuild()
+
+    def _alias_members(self):
+        """Spheres only: let the member arrays x, v, w be the body arrays (no copies per step)."""
+        B, M = self.B, self.M
+        self._spheres_only = bool(len(M.rad) == len(B.m) and np.all(B.flag & 1 == 0)
+                                  and np.all(M.lever == 0))
+        if self._spheres_only:
+            self.M = M._replace(x=B.x, v=B.v, w=B.w)
 
     def _build_geometry(self, keep):
         from .state import Geometry, WallState
@@ -763,6 +774,7 @@ class System:
         s._finalize()
         s.B = Bodies(**{n: np.ascontiguousarray(B[n]) for n in Bodies._fields})
         s.M = Members(**{n: np.ascontiguousarray(M[n]) for n in Members._fields})
+        s._alias_members()
         WS = {n: d[f"WS.{n}"] for n in WallState._fields}
         s.WS = WallState(**{n: np.ascontiguousarray(WS[n]) for n in WallState._fields})
         Pd = {n: d[f"P.{n}"] for n in Pairs._fields if n != "chunk_rows"}

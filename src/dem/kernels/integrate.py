@@ -28,10 +28,13 @@ def _damp(a, v, dt, alpha):
 
 @njit(**JIT_PAR)
 def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bF, bT,
-                     mx, mlev, mpb, mx0,
+                     mx, mlev, mpb, mx0, mv, mw,
                      f_buf, t_buf, gravity, dt, damping, mass_scale, period,
-                     bdisp2, bbad, vmax):
+                     bdisp2, bbad, vmax, alias):
     """Sum member loads (and zero the buffers), integrate bodies, place members.
+
+    Members get their position x = X + lever, velocity V + W x lever and spin W
+    (``alias``: a system of spheres only, whose member arrays *are* the body arrays).
 
     Writes bF/bT (total load of this step, torque about the body centre), bdisp2[b]
     (largest squared member displacement since the last list build) and bbad[b]
@@ -162,13 +165,21 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bF, bT,
             wx = bw[b, 0] + dt * aax
             wy = bw[b, 1] + dt * aay
             wz = bw[b, 2] + dt * aaz
-            wn = math.sqrt(wx * wx + wy * wy + wz * wz)
-            if wn > 0.0:
-                ang = wn * dt
-                s = math.sin(0.5 * ang) / wn
-                qw, qx, qy, qz = quat_mul(math.cos(0.5 * ang), wx * s, wy * s, wz * s,
-                                          qw, qx, qy, qz)
-                qw, qx, qy, qz = quat_normalize(qw, qx, qy, qz)
+            w2 = wx * wx + wy * wy + wz * wz
+            if w2 > 0.0:
+                # rotation by |w| dt about w: dq = (cos(a/2), sin(a/2) w/|w|), a = |w| dt
+                a2 = w2 * dt * dt
+                if a2 < 1e-6:  # Taylor series, exact to round-off for a < 1e-3
+                    c = 1.0 - a2 / 8.0 + a2 * a2 / 384.0
+                    s = 0.5 * dt * (1.0 - a2 / 24.0 + a2 * a2 / 1920.0)
+                else:
+                    wn = math.sqrt(w2)
+                    c = math.cos(0.5 * wn * dt)
+                    s = math.sin(0.5 * wn * dt) / wn
+                qw, qx, qy, qz = quat_mul(c, wx * s, wy * s, wz * s, qw, qx, qy, qz)
+                n2 = qw * qw + qx * qx + qy * qy + qz * qz
+                if abs(n2 - 1.0) > 1e-13:  # dq is unit to round-off: renormalize rarely
+                    qw, qx, qy, qz = quat_normalize(qw, qx, qy, qz)
         bw[b, 0] = wx
         bw[b, 1] = wy
         bw[b, 2] = wz
@@ -181,6 +192,12 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bF, bT,
         btheta[b, 2] += dt * wz
         # place members rigidly; track displacement since the last list build
         dmax = 0.0
+        if alias:  # spheres only: member arrays are the body arrays
+            ddx = min_image(bx[b, 0] - mx0[b, 0], period[0])
+            ddy = min_image(bx[b, 1] - mx0[b, 1], period[1])
+            ddz = min_image(bx[b, 2] - mx0[b, 2], period[2])
+            bdisp2[b] = ddx * ddx + ddy * ddy + ddz * ddz
+            continue
         for k in range(bfirst[b], bfirst[b + 1]):
             if flag & 1:
                 lx, ly, lz = quat_rotate(qw, qx, qy, qz, mpb[k, 0], mpb[k, 1], mpb[k, 2])
@@ -197,6 +214,13 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bF, bT,
             mx[k, 0] = px
             mx[k, 1] = py
             mx[k, 2] = pz
+            cx, cy, cz = cross(wx, wy, wz, lx, ly, lz)
+            mv[k, 0] = vx + cx
+            mv[k, 1] = vy + cy
+            mv[k, 2] = vz + cz
+            mw[k, 0] = wx
+            mw[k, 1] = wy
+            mw[k, 2] = wz
             ddx = min_image(px - mx0[k, 0], period[0])
             ddy = min_image(py - mx0[k, 1], period[1])
             ddz = min_image(pz - mx0[k, 2], period[2])

@@ -38,8 +38,8 @@ def rotate_history(hx, hy, hz, npx, npy, npz, nx, ny, nz, spin, reproject):
     Tilt a1 = n_prev x n, then the common spin about n_prev (angle ``spin``).  With
     ``reproject`` the normal component is removed and the length restored.
     """
-    norm0 = math.sqrt(hx * hx + hy * hy + hz * hz)
-    if norm0 == 0.0:
+    n0 = hx * hx + hy * hy + hz * hz
+    if n0 == 0.0:
         return 0.0, 0.0, 0.0
     ax, ay, az = cross(npx, npy, npz, nx, ny, nz)
     cx, cy, cz = cross(ax, ay, az, hx, hy, hz)
@@ -55,9 +55,9 @@ def rotate_history(hx, hy, hz, npx, npy, npz, nx, ny, nz, spin, reproject):
         hx -= dn * nx
         hy -= dn * ny
         hz -= dn * nz
-        norm1 = math.sqrt(hx * hx + hy * hy + hz * hz)
-        if norm1 > 0.0:
-            s = norm0 / norm1
+        n1 = hx * hx + hy * hy + hz * hz
+        if n1 > 0.0:
+            s = math.sqrt(n0 / n1)
             hx *= s
             hy *= s
             hz *= s
@@ -66,7 +66,7 @@ def rotate_history(hx, hy, hz, npx, npy, npz, nx, ny, nz, spin, reproject):
 
 @njit(**JIT_PAR)
 def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
-                x, lever, rad, mbody, mmat, bvel, bangvel,
+                x, mv, mw, rad, mmat,
                 mat_E, mat_nu, tanphi, roll_on, roll_beta, roll_eta,
                 period, dt, stiff_mode, kn_c, ks_c, reproject,
                 f_buf, t_buf):
@@ -86,16 +86,14 @@ def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
             yi = x[i, 1]
             zi = x[i, 2]
             ri = rad[i]
-            bi = mbody[i]
             mi = mmat[i]
-            # member velocity v = V + W x lever, spin = W
-            wix = bangvel[bi, 0]
-            wiy = bangvel[bi, 1]
-            wiz = bangvel[bi, 2]
-            lx, ly, lz = cross(wix, wiy, wiz, lever[i, 0], lever[i, 1], lever[i, 2])
-            vix = bvel[bi, 0] + lx
-            viy = bvel[bi, 1] + ly
-            viz = bvel[bi, 2] + lz
+            # member velocity (V + W x lever of its body) and spin (W), set by the integrator
+            wix = mw[i, 0]
+            wiy = mw[i, 1]
+            wiz = mw[i, 2]
+            vix = mv[i, 0]
+            viy = mv[i, 1]
+            viz = mv[i, 2]
             fix = 0.0
             fiy = 0.0
             fiz = 0.0
@@ -130,14 +128,12 @@ def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
                 mj = mmat[j]
                 kn, ks = stiffness(stiff_mode, kn_c, ks_c, mat_E[mi], mat_nu[mi], ri,
                                    mat_E[mj], mat_nu[mj], rj)
-                bj = mbody[j]
-                wjx = bangvel[bj, 0]
-                wjy = bangvel[bj, 1]
-                wjz = bangvel[bj, 2]
-                lx, ly, lz = cross(wjx, wjy, wjz, lever[j, 0], lever[j, 1], lever[j, 2])
-                vjx = bvel[bj, 0] + lx
-                vjy = bvel[bj, 1] + ly
-                vjz = bvel[bj, 2] + lz
+                wjx = mw[j, 0]
+                wjy = mw[j, 1]
+                wjz = mw[j, 2]
+                vjx = mv[j, 0]
+                vjy = mv[j, 1]
+                vjz = mv[j, 2]
                 roll = has_roll and roll_on[mi, mj]
                 if state[p] == 0:
                     state[p] = 1
@@ -165,7 +161,7 @@ def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
                 pn[p, 1] = ny
                 pn[p, 2] = nz
                 # relative velocity at the contact (objective form, YADE avoidGranularRatcheting)
-                alpha = rsum / dist
+                alpha = rsum * inv
                 cx, cy, cz = cross(ri * wix + rj * wjx, ri * wiy + rj * wjy, ri * wiz + rj * wjz,
                                    nx, ny, nz)
                 vrx = alpha * (vjx - vix) - cx

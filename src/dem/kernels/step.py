@@ -76,13 +76,13 @@ def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock):
     dt = S.dt
     for n in range(nsteps):
         pair_forces(P.chunk_rows, P.row_start, P.pj, P.state, P.fs, P.n, P.mr,
-                    M.x, M.lever, M.rad, M.body, M.mat, B.v, B.w,
+                    M.x, M.v, M.w, M.rad, M.mat,
                     C.E, C.nu, C.tanphi, C.roll_on, C.roll_beta, C.roll_eta,
                     S.period, dt, C.stiff_mode, C.kn, C.ks, C.reproject,
                     BUF.f, BUF.t)
         if WR.rows.shape[0] > 0:
             wall_forces(WR.chunk_r, WR.rows, WR.start, WR.feat,
-                        M.x, M.lever, M.rad, M.body, M.mat, B.v, B.w,
+                        M.x, M.v, M.w, M.rad, M.mat,
                         G.pl_p0, G.pl_n, G.pl_wall, G.tr_v, G.tr_n, G.tr_wall, G.tr_base,
                         G.tb_edges, G.tb_verts, G.edge_t, G.vd_start, G.vd_dir,
                         WS.disp, WS.vel, WS.mat, WS.radf, WS.origin, G.feat_wall,
@@ -93,9 +93,9 @@ def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock):
                         BUF.f, BUF.t, WK.wf, WK.wt, WK.wk, WK.wn, WK.overflow)
         servo_and_move(WS, WK, dt)
         integrate_bodies(B.x, B.v, B.q, B.w, B.L, B.m, B.I, B.flag, B.first, B.theta, B.F, B.T,
-                         M.x, M.lever, M.pb, M.x0,
+                         M.x, M.lever, M.pb, M.x0, M.v, M.w,
                          BUF.f, BUF.t, S.gravity, dt, S.damping, S.mass_scale, S.period,
-                         BUF.disp2, BUF.bad, S.vmax)
+                         BUF.disp2, BUF.bad, S.vmax, S.alias)
         clock[0] += dt
         clock[1] += 1.0
         bad = 0

@@ -28,7 +28,15 @@ def sgn(x):
 def min_image(d, L):
     """Minimum-image component for period L (L <= 0: not periodic)."""
     if L > 0.0:
-        return d - L * math.floor(d / L + 0.5)
+        h = 0.5 * L
+        if d > h:
+            d -= L
+            if d > h:
+                d -= L * math.floor(d / L + 0.5)
+        elif d < -h:
+            d += L
+            if d < -h:
+                d -= L * math.floor(d / L + 0.5)
     return d
 
 
@@ -36,9 +44,16 @@ def min_image(d, L):
 def wrap(x, L):
     """Wrap a coordinate into [0, L) (L <= 0: unchanged)."""
     if L > 0.0:
-        x = x - L * math.floor(x / L)
-        if x >= L:  # round-off guard
+        if x < 0.0:
+            x += L
+            if x < 0.0:
+                x -= L * math.floor(x / L)
+        elif x >= L:
             x -= L
+            if x >= L:
+                x -= L * math.floor(x / L)
+        if x >= L or x < 0.0:  # round-off guard
+            x = 0.0
     return x
 
 

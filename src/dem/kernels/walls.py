@@ -196,7 +196,7 @@ def remap_slots(old_rows, old_key, old_rec, new_rows, new_key, new_rec):
 
 @njit(**JIT_PAR)
 def wall_forces(chunk_r, rows, rstart, feat,
-                x, lever, rad, mbody, mmat, bvel, bangvel,
+                x, mvel, mspin, rad, mmat,
                 pl_p0, pl_n, pl_wall, tr_v, tr_n, tr_wall, tr_base,
                 tb_edges, tb_verts, edge_t, vd_start, vd_dir,
                 w_disp, w_vel, w_mat, w_radf, w_origin, feat_wall,
@@ -397,14 +397,12 @@ def wall_forces(chunk_r, rows, rstart, feat,
                     overflow[ch] += 1
                     sc_geo[ch, a, 7] = 0.0
             # ---- forces
-            bi = mbody[k]
-            wsx = bangvel[bi, 0]
-            wsy = bangvel[bi, 1]
-            wsz = bangvel[bi, 2]
-            lx, ly, lz = cross(wsx, wsy, wsz, lever[k, 0], lever[k, 1], lever[k, 2])
-            vsx = bvel[bi, 0] + lx
-            vsy = bvel[bi, 1] + ly
-            vsz = bvel[bi, 2] + lz
+            wsx = mspin[k, 0]
+            wsy = mspin[k, 1]
+            wsz = mspin[k, 2]
+            vsx = mvel[k, 0]
+            vsy = mvel[k, 1]
+            vsz = mvel[k, 2]
             ms = mmat[k]
             for a in range(m):
                 if sc_geo[ch, a, 7] == 0.0:
