@@ -56,7 +56,9 @@ def main(argv=None):
     L, x, r = read_packing(a.packing)
     t0 = time.perf_counter()
     kn = 1.5e5
-    s = System(period=(L, L, L), gravity=(0, 0, 0), damping=0.08, dt=a.dt,
+    # clumps: the inscribed members start smaller than the spheres, so let the step follow
+    # the P-wave estimate (0.5 dt_p); the cost per step does not depend on dt
+    s = System(period=(L, L, L), gravity=(0, 0, 0), damping=0.08, dt=None if a.clumps else a.dt,
                contact=ContactModel("constant", kn=kn, ks=0.3 * kn), threads=a.threads)
     g = s.add_material(Material(friction_deg=26.0))
     x = np.mod(x, L)

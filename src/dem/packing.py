@@ -94,3 +94,31 @@ def random_spheres(radii, lo, hi, period=(0, 0, 0), seed=0, max_tries=200, gap=0
             raise ValueError(f"could not place sphere {placed + 1} of {n} (radius {r:.4g} m) after "
                              f"{max_tries} tries: the box is too full for a loose random packing")
     return pos
+
+
+def add_clumps_like(system, x, d, material=0, template=None, seed=0, growth_steps=30,
+                    relax_steps=200, relax_damping=0.5):
+    """Replace a packing of spheres (centres x, diameters d) by clumps of the same volume.
+
+    Each grain starts as the template inscribed in its sphere (circumscribing diameter
+    d, random orientation: no new overlaps) and all grains are then grown together in
+    ``growth_steps`` increments, each followed by ``relax_steps`` damped steps, until
+    their equivalent diameter is d (union volume = sphere volume).  Returns the body ids.
+    """
+    from .clumps import paper_template, principal_template, shape_metrics
+
+    template = template or paper_template()
+    unit, _ = principal_template(template, 1.0)
+    dc = shape_metrics(unit, n_points=2**16).d_circ  # circumscribing diameter per unit d_eq
+    d = np.asarray(d, float)
+    ids = system.add_clumps(template, d / dc, x, material=material, seed=seed)
+    total = dc
+    f = total ** (1.0 / growth_steps)
+    damping0 = system.damping
+    system._ensure_ready()
+    system.S = system.S._replace(damping=relax_damping)
+    for _ in range(growth_steps):
+        system.scale_particles(f)
+        system.run(relax_steps)
+    system.S = system.S._replace(damping=damping0)
+    return ids

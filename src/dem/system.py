@@ -173,6 +173,99 @@ class System:
         return self._append_bodies(x, v, w, quat, mass, inertia, flag, off, rad,
                                    np.full(rad.shape, material))
 
+    def add_clumps(self, template, d, x, quat=None, material=0, v=None, w=None, seed=0,
+                   n_points=2**20) -> np.ndarray:
+        """Add rigid clumps of a template, one per grain of diameter ``d`` (m).
+
+        ``d`` is the volume-equivalent diameter d_eq (the grading diameter): each grain is
+        the template moved to its union centroid and principal frame, scaled so that its
+        union volume is pi d^3/6 (overlaps counted once).  ``quat`` (N, 4) are the grains'
+        orientations (body -> global); default: uniformly random from ``seed``.
+        """
+        from .clumps import ClumpTemplate, scaled_mass_properties
+
+        if not isinstance(template, ClumpTemplate):
+            raise ValueError("add_clumps expects a dem.clumps.ClumpTemplate")
+        x = np.atleast_2d(np.asarray(x, float))
+        n = len(x)
+        d = np.broadcast_to(np.asarray(d, float), (n,)).copy()
+        if np.any(~np.isfinite(d)) or np.any(d <= 0):
+            raise ValueError("clump diameters must be finite and > 0")
+        self._check_material(material)
+        unit, mp = self._principal(template, n_points)
+        rho = self.materials[material].density
+        if quat is None:
+            quat = random_quaternions(n, np.random.default_rng(seed))
+        mass, inertia = scaled_mass_properties(mp, 1.0, rho)
+        off = unit.centres[None, :, :] * d[:, None, None]
+        rad = unit.radii[None, :] * d[:, None]
+        return self.add_bodies(x, quat, mass * d ** 3, inertia[None, :] * d[:, None] ** 5, off, rad,
+                               material, v, w)
+
+    def _principal(self, template, n_points):
+        from .clumps import principal_template
+
+        cache = self.__dict__.setdefault("_templates", {})
+        key = (template.centres.tobytes(), template.radii.tobytes(), n_points)
+        if key not in cache:
+            cache[key] = principal_template(template, 1.0, n_points=n_points)
+        return cache[key]
+
+    def set_kinematic(self, bodies, velocity=None, angular_velocity=None):
+        """Make bodies kinematic: they move with the given (or current) velocity and spin
+        whatever the forces on them (their loads are still recorded in ``B.F``/``B.T``)."""
+        self._ensure_ready()
+        idx = np.atleast_1d(np.asarray(bodies, np.int64))
+        if velocity is not None:
+            self.B.v[idx] = velocity
+        if angular_velocity is not None:
+            self.B.w[idx] = angular_velocity
+        self.B.flag[idx] |= 2
+        self._sync_member_velocities()
+
+    def set_velocities(self, bodies, velocity=None, angular_velocity=None):
+        """Set body velocities (m/s) and angular velocities (rad/s, global axes)."""
+        self._ensure_ready()
+        idx = np.atleast_1d(np.asarray(bodies, np.int64))
+        if velocity is not None:
+            self.B.v[idx] = velocity
+        if angular_velocity is not None:
+            self.B.w[idx] = angular_velocity
+            asph = idx[(self.B.flag[idx] & 1) == 1]
+            if len(asph):
+                Rm = _rotmat(self.B.q[asph])
+                wb = np.einsum("nji,nj->ni", Rm, self.B.w[asph]) * self.B.I[asph]
+                self.B.L[asph] = np.einsum("nij,nj->ni", Rm, wb)
+        self._sync_member_velocities()
+
+    def _sync_member_velocities(self):
+        B, M = self.B, self.M
+        if self._spheres_only:
+            return
+        M.v[:] = B.v[M.body] + np.cross(B.w[M.body], M.lever)
+        M.w[:] = B.w[M.body]
+
+    def scale_particles(self, factor: float):
+        """Grow or shrink every grain about its centre by ``factor`` (radii, member offsets,
+        mass x factor^3, inertia x factor^5); contact histories are kept.  Used for growth
+        compaction (YADE's radius expansion)."""
+        if not (np.isfinite(factor) and factor > 0):
+            raise ValueError(f"scale factor {factor} must be > 0")
+        self._ensure_ready()
+        B, M = self.B, self.M
+        M.rad[:] *= factor
+        M.pb[:] *= factor
+        M.lever[:] *= factor
+        B.m[:] *= factor ** 3
+        B.I[:] *= factor ** 5
+        B.L[:] *= factor ** 5
+        if not self._spheres_only:
+            M.x[:] = B.x[M.body] + M.lever
+        self._r_max *= factor
+        if factor > 1 and self.walls:
+            self._build_geometry({"WS": self.WS})  # wall grids were built for the old r_max
+        self._rebuild()
+
     def _append_bodies(self, x, v, w, q, m, I, flag, off, rad, mat):
         n = len(x)
         v = np.zeros((n, 3)) if v is None else np.broadcast_to(np.asarray(v, float), (n, 3))
@@ -435,7 +528,7 @@ class System:
         tb_e, tb_v, e_t, vd_s, vd_d, feat_wall_f, feat_wall_e, feat_wall_v = ([] for _ in range(8))
         grids = []
         nb_off = ne_off = nv_off = 0
-        reach = self._r_max + (self._skin_user or 0.5 * float(self.M.rad.min())) * 1.0
+        reach = self._r_max + self.S.skin
         margin = reach
         h = max(2.0 * self._r_max + (self.S.skin), 1e-300)
         for wi, w in enumerate(self.walls):
@@ -786,6 +879,14 @@ class System:
 
 
 # ---------------------------------------------------------------------- helpers
+def random_quaternions(n, rng) -> np.ndarray:
+    """n uniformly distributed unit quaternions (Shoemake 1992)."""
+    u1, u2, u3 = rng.random((3, n))
+    a, b = np.sqrt(1 - u1), np.sqrt(u1)
+    return np.stack([a * np.sin(2 * np.pi * u2), a * np.cos(2 * np.pi * u2),
+                     b * np.sin(2 * np.pi * u3), b * np.cos(2 * np.pi * u3)], axis=1)
+
+
 def _conj(q):
     return q * np.array([1.0, -1.0, -1.0, -1.0])
 

@@ -11,7 +11,8 @@ torque damped per global component with sgn(T_i W_i); the half-step orientation
 q^{n+1/2} is used for the second velocity evaluation (Fincham/Omelyan form of
 YADE's exactAsphericalRot scheme).
 
-Body flags: bit 0 = aspherical, bit 1 = fixed (not integrated).
+Body flags: bit 0 = aspherical, bit 1 = kinematic (velocity and spin prescribed: the body
+moves and turns with them whatever the forces; its load is still recorded).
 """
 import math
 
@@ -83,16 +84,19 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bF, bT,
         bT[b, 1] = Ty
         bT[b, 2] = Tz
         flag = bflag[b]
-        if flag & 2:
-            bdisp2[b] = 0.0
-            continue
+        kinematic = (flag & 2) != 0
         m = bm[b]
-        inv = 1.0 / (m * mass_scale)
+        inv = 0.0 if kinematic else 1.0 / (m * mass_scale)
         # translation
-        ax = (Fx + m * gravity[0]) * inv
-        ay = (Fy + m * gravity[1]) * inv
-        az = (Fz + m * gravity[2]) * inv
-        if damping > 0.0:
+        if kinematic:  # prescribed motion: velocities are kept
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+        else:
+            ax = (Fx + m * gravity[0]) * inv
+            ay = (Fy + m * gravity[1]) * inv
+            az = (Fz + m * gravity[2]) * inv
+        if damping > 0.0 and not kinematic:
             ax = _damp(ax, bv[b, 0], dt, damping)
             ay = _damp(ay, bv[b, 1], dt, damping)
             az = _damp(az, bv[b, 2], dt, damping)
@@ -112,7 +116,7 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bF, bT,
         qx = bq[b, 1]
         qy = bq[b, 2]
         qz = bq[b, 3]
-        if flag & 1:
+        if (flag & 1) and not kinematic:
             # aspherical: damp the torque per global component with the current spin
             if damping > 0.0:
                 Tx *= 1.0 - damping * sgn(Tx * bw[b, 0])
@@ -154,11 +158,11 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bF, bT,
                                             qy + 0.5 * dt * dy_, qz + 0.5 * dt * dz_)
             wx, wy, wz = quat_rotate(qw, qx, qy, qz, ox, oy, oz)
         else:
-            iI = 1.0 / (bI[b, 0] * mass_scale)
+            iI = 0.0 if kinematic else 1.0 / (bI[b, 0] * mass_scale)
             aax = Tx * iI
             aay = Ty * iI
             aaz = Tz * iI
-            if damping > 0.0:
+            if damping > 0.0 and not kinematic:
                 aax = _damp(aax, bw[b, 0], dt, damping)
                 aay = _damp(aay, bw[b, 1], dt, damping)
                 aaz = _damp(aaz, bw[b, 2], dt, damping)
