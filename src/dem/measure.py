@@ -518,9 +518,10 @@ def void_ratio_cells(cells: Cells, xm, rm, z_wall: Callable | None = None,
     regular grid of ``spacing`` (default r_min/3).  Members are taken with their periodic
     images.  A regular grid aliases with regular packings (a simple cubic lattice aligned with
     an r/3 grid reads e 0.59 instead of 0.91), so Sobol is the default; its error is about
-    ``e_err`` or less (e_err = 0.007 at e ~ 0.9 with 2^16 points).  The point-in-union test is one nearest-neighbour query of a cKDTree in 4-D:
-    a sphere (c, r) becomes the point (c, sqrt(R^2 - r^2)), R = max r, so a sample p is in
-    the union iff its nearest 4-D distance to (p, 0) is < R.
+    ``e_err`` or less (e_err = 0.007 at e ~ 0.9 with 2^16 points).  The point-in-union test
+    is one nearest-neighbour query of a cKDTree in 4-D: a sphere (c, r) becomes the point
+    (c, sqrt(R^2 - r^2)), R = max r, so a sample p is in the union iff its nearest 4-D
+    distance to (p, 0) is < R.
     """
     xm = np.asarray(xm, float).reshape(-1, 3)
     rm = np.asarray(rm, float)
