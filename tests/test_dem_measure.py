@@ -191,6 +191,8 @@ def test_interface_set_B_and_A():
     w, A = ms.rotation_and_A(om[s], u, D50)
     assert w == pytest.approx(0.3) and A == pytest.approx(0.3 * 0.5e-3 / 2e-3)   # 0.075
     assert ms.rotation_and_A([0.1], 0.0, D50)[1] is None                        # u = 0
+    np.testing.assert_allclose(ms.rotation_slip_ratio([0.2, 0.1, 0.3], [1e-3, 0.0, np.nan], D50),
+                               [0.1, np.nan, np.nan])
     # periodic x: window around x_mid = Lx - 0.2 mm reaches grains just after x = 0
     Xp = X.copy()
     Xp[:, 0] -= x_mid - 0.5e-3            # g0 at x = 0.5 mm, g4 at 1.0 mm, g2 at -0.7 mm

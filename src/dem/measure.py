@@ -337,6 +337,15 @@ def rotation_and_A(omega_grains, slip: float, d50: float) -> tuple[float, float 
     return om, om * d50 / slip
 
 
+def rotation_slip_ratio(omega, u, d50: float) -> np.ndarray:
+    """A(h) = omega(h) d50 / u_x(h) elementwise, e.g. on profiles (dem.md §7.4, paper Fig. 17);
+    nan where u = 0 or either value is nan."""
+    w = np.asarray(omega, float)
+    u = np.asarray(u, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(u != 0, w * d50 / np.where(u != 0, u, 1.0), np.nan)
+
+
 # ------------------------------------------------------ interface forces (§7.5)
 
 
