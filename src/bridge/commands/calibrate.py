@@ -1,0 +1,101 @@
+"""Calibrate the Cosserat "sand" material from DEM triaxial runs -> material TOML.
+
+  dembc calibrate runs/triax/sc200k -o material.toml
+  dembc calibrate runs/triax/sc50k runs/triax/sc200k runs/triax/sc500k --sigma-ref 1e5 -o sand.toml
+  dembc layer --rn 1.0 --bc fixed --material sand.toml -o fe/
+
+Each run folder holds stats.json (schema dembc.triax_stats) and its history.csv (eps1, eps_v,
+sigma1, sigma3; compression positive, eps_v dilation positive, SI).  Per run: G and nu from
+the first 0.1 % of eps1; the friction law (phi0, phip, phir = phicv, gamma_p, gamma_r) by least
+squares so that a homogeneous element test of the material reproduces the DEM friction curve,
+its peak, peak strain and residual; Rowe dilatancy, capped at the DEM's psi (--dilatancy cap).
+The written material is interpolated to --sigma-ref (ln sigma_c) or taken from the nearest run.
+
+--element triaxial (default) fits the literal triaxial test: the Drucker-Prager cone then needs
+large DP angles (phi_tx <= 42.22 deg for any phi_DP) and gives a very high friction in simple
+shear (printed).  --element plane-strain takes the DEM's angles as plane-strain
+(Mohr-Coulomb) angles, the condition of the shear layer.  See docs/calibration.md.
+
+Prints a table per run (stats.json, DEM history measures, element test, difference) and
+writes the TOML atomically.  Exit 2 with one line for bad input or when phi_max or phi_res
+of a run used is missed by more than --tol degrees (nothing is written then).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+HELP = "fit the Cosserat material (G, nu, friction law, dilatancy) to DEM triax runs -> material TOML"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("runs", nargs="+", metavar="RUN",
+                        help="triax run folders (stats.json + history.csv)")
+    parser.add_argument("-o", "--output", default="material.toml",
+                        help="material TOML to write (default: material.toml)")
+    parser.add_argument("--sigma-ref", type=float, default=1e5, metavar="PA",
+                        help="normal stress of the FE layer the material is for [Pa] (default 1e5)")
+    parser.add_argument("--pick", default="interpolate", choices=("interpolate", "nearest"),
+                        help="several runs: interpolate the fitted parameters to --sigma-ref "
+                             "(ln sigma_c; nearest run outside the range) or take the nearest run")
+    parser.add_argument("--element", default="triaxial", choices=("triaxial", "plane-strain"),
+                        help="element test the material is fitted with (default triaxial)")
+    parser.add_argument("--dilatancy", default="cap", choices=("cap", "rowe"),
+                        help="cap: Rowe, capped so that the element psi does not exceed the DEM's "
+                             "(default); rowe: Rowe with phi_cv = phi_r only")
+    parser.add_argument("--elastic", default="secant", choices=("secant", "tangent"),
+                        help="E and nu: the 0.1 %% secant (default) or the initial tangent")
+    parser.add_argument("--eps-elastic", type=float, default=1e-3, metavar="EPS",
+                        help="axial strain range of E and nu (default 1e-3 = 0.1 %%)")
+    parser.add_argument("--res-from", type=float, default=0.15, metavar="EPS",
+                        help="residual window eps1 >= EPS (default 0.15)")
+    parser.add_argument("--smooth", type=int, default=1, metavar="N",
+                        help="odd moving-average window (rows) for the peak and dilation rate "
+                             "(default 1: none)")
+    parser.add_argument("--tol", type=float, default=1.0, metavar="DEG",
+                        help="largest accepted |phi_max|, |phi_res| misfit of the runs used "
+                             "[deg] (default 1; inf writes whatever fits)")
+    parser.add_argument("--base", metavar="TOML",
+                        help="material whose unfitted fields (d50, l, Gc/G, K0) are kept "
+                             "(default: the S0 set)")
+
+
+def run(args) -> int:
+    from bridge.calibrate import calibrate_runs, format_calibration
+    from bridge.triax import read_run
+    from cosserat.material import Material
+
+    if not (math.isfinite(args.sigma_ref) and args.sigma_ref > 0):
+        raise ValueError(f"--sigma-ref {args.sigma_ref:g}: must be a positive stress in Pa")
+    if not (math.isfinite(args.eps_elastic) and 0 < args.eps_elastic <= 0.05):
+        raise ValueError(f"--eps-elastic {args.eps_elastic:g}: must lie in (0, 0.05] (a strain, "
+                         "not percent)")
+    if not (math.isfinite(args.res_from) and 0 < args.res_from < 1):
+        raise ValueError(f"--res-from {args.res_from:g}: must lie in (0, 1) (a strain, not percent)")
+    if args.smooth < 1 or args.smooth % 2 == 0:
+        raise ValueError(f"--smooth {args.smooth}: must be an odd number of rows >= 1")
+    if not (args.tol > 0) or math.isnan(args.tol):
+        raise ValueError(f"--tol {args.tol:g}: must be > 0 degrees")
+    out = Path(args.output)
+    if out.is_dir():
+        raise ValueError(f"-o {out}: is a folder; give a file name such as {out}/material.toml")
+    if out.suffix != ".toml":
+        raise ValueError(f"-o {out}: the material file must end in .toml")
+    base = None
+    if args.base is not None:
+        if not Path(args.base).is_file():
+            raise FileNotFoundError(f"--base {args.base}: no such file")
+        base = Material.from_toml(args.base)
+        if base.model != "sand":
+            base = Material.from_dict({**{k: v for k, v in base.to_dict().items()
+                                          if k in ("d50", "l", "K0", "G", "Gc")}, "model": "sand"})
+    runs = [read_run(p) for p in args.runs]       # all input validated before any fitting
+    cal = calibrate_runs(runs, args.sigma_ref, pick=args.pick, tol_deg=args.tol,
+                         mode=args.element.replace("-", "_"), dilatancy=args.dilatancy,
+                         elastic=args.elastic, window=args.smooth, res_from=args.res_from,
+                         eps_E=args.eps_elastic, base=base)
+    print(format_calibration(cal))
+    cal.check()                                   # misfit > --tol: exit 2, nothing written
+    cal.write(out)
+    print(f"wrote {out}")
+    return 0
