@@ -106,17 +106,19 @@ def element_test(material, sigma_c: float, eps1_max: float = 0.2, *, mode: str =
     e1 = np.linspace(0.0, eps1_max, n + 1)
     out = np.zeros((n + 1, 7))          # eps1, eps_v, s1, s3, s2, eps3, gamma_p
     out[0] = [0.0, 0.0, sigma_c, sigma_c, sigma_c, 0.0, 0.0]
-    D = De.copy()
     tol = 1e-10 * sigma_c
     ev, sv, gv = eps[0], sig[0], Dt[0]      # views
-    for i in range(1, n + 1):
-        de = -(e1[i] - e1[i - 1])
+    Dc = De.copy()                          # tangent of the last committed step
+
+    def step(de):
+        """One increment of e_yy from the committed state; commits and returns True on success."""
+        D = Dc
         ev[:] = eps_c[0]
         ev[1] += de
         # lateral Newton on (e_xx, e_zz) [triaxial] or e_xx [plane strain]; the first pass is
         # the predictor with the last tangent (zero lateral stress increment)
         r0, r2 = D[0, 1] * de, D[2, 1] * de
-        for it in range(41):
+        for _ in range(41):
             if tri:
                 a, b, c, d = D[0, 0], D[0, 2], D[2, 0], D[2, 2]
                 det = a * d - b * c
@@ -126,16 +128,31 @@ def element_test(material, sigma_c: float, eps1_max: float = 0.2, *, mode: str =
                 ev[0] -= r0 / D[0, 0]
             return_map(eps, eps_c, sig_c, gam_c, kf, De, Pi, G, K, code, prm, sig, Dt, gam, flag)
             if flag[0] == FAILED:
-                raise ElementTestError(f"return mapping failed at eps1 = {e1[i]:.4g}")
+                return False
             r0 = sv[0] + sigma_c
             r2 = sv[2] + sigma_c if tri else 0.0
             D = gv
             if abs(r0) <= tol and abs(r2) <= tol:
-                break
-        else:
-            raise ElementTestError(f"lateral stress did not converge at eps1 = {e1[i]:.4g}")
-        D = gv.copy()
-        sig_c[:], eps_c[:], gam_c[:] = sig, eps, gam
+                Dc[:] = gv
+                sig_c[:], eps_c[:], gam_c[:] = sig, eps, gam
+                return True
+            if not (math.isfinite(r0) and math.isfinite(r2)):
+                return False
+        return False
+
+    for i in range(1, n + 1):
+        de = -(e1[i] - e1[i - 1])
+        # on failure the step is split (the state is committed sub-step by sub-step)
+        done, nsub = 0.0, 1
+        while done < 1.0 - 1e-12:
+            part = min(1.0 / nsub, 1.0 - done)
+            if step(part * de):
+                done += part
+            elif nsub < 64:
+                nsub *= 2
+            else:
+                raise ElementTestError(f"the return mapping or the lateral-stress Newton failed "
+                                       f"at eps1 = {e1[i - 1] - done * de:.4g} (64 sub-steps)")
         out[i, 0] = e1[i]
         out[i, 1] = ev[0] + ev[1] + ev[2]
         out[i, 2], out[i, 3], out[i, 4] = -sv[1], -sv[0], -sv[2]
@@ -227,13 +244,6 @@ def _material(base, G, nu, x, psi_max_deg, e0):
         gamma_p=math.exp(lgp), gamma_r=math.exp(lgr), psi_max_deg=psi_max_deg, e0=e0)
 
 
-def _x_of(mat) -> np.ndarray:
-    s = lambda d: math.sin(math.radians(d))  # noqa: E731
-    sp = s(mat.phip_deg)
-    return np.array([sp, s(mat.phi0_deg) / sp, s(mat.phir_deg) / sp, math.log(mat.gamma_p),
-                     math.log(mat.gamma_r)])
-
-
 def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
               nu: float | None = None, base=None, mode: str = "triaxial",
               dilatancy: str = "cap", elastic: str = "secant", window: int = 1,
@@ -311,17 +321,27 @@ def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
     lo = [math.sin(math.radians(1.0)), 0.0, 0.02, math.log(GAMMA_P_BOUNDS[0]),
           math.log(GAMMA_R_BOUNDS[0])]
     hi = [s_hi, 1.0, 1.0, math.log(GAMMA_P_BOUNDS[1]), math.log(GAMMA_R_BOUNDS[1])]
-    starts = [np.array([sp0, 0.5 * sr0 / sp0, max(sr0 / sp0, 0.03), math.log(gp0), math.log(gr0)]),
-              np.array([sp0, 0.8 * sr0 / sp0, max(sr0 / sp0, 0.03), math.log(0.5 * gp0),
-                        math.log(3 * gr0)])]
-
+    ar0 = max(sr0 / sp0, 0.03)
+    starts = [np.array([f * sp0, a * ar0, ar0, math.log(g * gp0), math.log(k * gr0)])
+              for f in (1.0, 0.97) for a, g, k in ((0.5, 1.0, 1.0), (0.9, 0.5, 3.0))]
     def clip(x):
         return np.clip(x, np.array(lo) + 1e-12, np.array(hi) - 1e-12)
 
-    def solve(cap, xs):
+    def solve(cap, xs, keep=2):
+        """least_squares from the ``keep`` starts with the lowest initial cost (failing starts,
+        e.g. where Rowe contraction makes the plastic modulus negative, are dropped)."""
+        xs = [clip(x) for x in xs]
+        if len(xs) > keep:
+            fail = 0.5 * float(np.sum(bad ** 2))
+            cost = [float(np.sum(resid(x, cap) ** 2)) for x in xs]
+            order = [j for j in np.argsort(cost) if cost[j] < fail]
+            xs = [xs[j] for j in order[:keep]]
+        if not xs:
+            raise ValueError(f"{label}: the {mode.replace('_', ' ')} element test fails from every "
+                             "starting point (Rowe contraction or a negative plastic modulus)")
         best, nfev = None, 0
         for x0 in xs:
-            r = least_squares(resid, clip(x0), args=(cap,), bounds=(lo, hi), method="trf",
+            r = least_squares(resid, x0, args=(cap,), bounds=(lo, hi), method="trf",
                               x_scale="jac", diff_step=1e-7, xtol=1e-10, ftol=1e-12, gtol=1e-12,
                               max_nfev=300)
             nfev += r.nfev

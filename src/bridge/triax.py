@@ -100,6 +100,14 @@ class TriaxMeasures:
     def as_dict(self) -> dict:
         return dict(self.__dict__)
 
+    def results(self) -> dict:
+        """The ``results`` block of the contract's stats.json (plus the tangent values and the
+        eps1 of the maximum dilation rate)."""
+        return {"E": self.E, "nu": self.nu, "phi_max_deg": self.phi_max_deg,
+                "eps1_peak": self.eps1_peak, "psi_deg": self.psi_deg,
+                "phi_res_deg": self.phi_res_deg, "E_tangent": self.E_tangent,
+                "nu_tangent": self.nu_tangent, "eps1_psi": self.eps1_psi}
+
 
 @dataclass(frozen=True)
 class TriaxConfig:
@@ -307,11 +315,20 @@ def parse_stats(data: Any, source: str = "<stats>") -> tuple[TriaxConfig, dict, 
     return config, results, dict(files)
 
 
+def _is_float(c: str) -> bool:
+    try:
+        float(c)
+        return True
+    except ValueError:
+        return False
+
+
 def read_history(path, *, sigma_c: float | None = None) -> TriaxHistory:
     """Read and validate a ``history.csv`` (columns :data:`COLUMNS`, extra columns kept).
 
-    Checks: every cell a finite number, at least :data:`MIN_ROWS` rows, ``eps1`` strictly
-    increasing from ``0 <= eps1[0] < 1e-3`` and below 1 (a fraction), ``sigma1, sigma3 > 0``;
+    Checks: every cell of the four columns a finite number (numeric extra columns are kept,
+    others skipped), at least :data:`MIN_ROWS` rows, ``eps1`` strictly
+    increasing from ``eps1[0]`` in [-1e-6, 1e-3) and below 1 (a fraction), ``sigma1, sigma3 > 0``;
     with ``sigma_c`` the median ``sigma3`` must lie within a factor 2 of it (units).
     """
     p = Path(path)
@@ -332,22 +349,25 @@ def read_history(path, *, sigma_c: float | None = None) -> TriaxHistory:
     body = rows[1:]
     if len(body) < MIN_ROWS:
         raise TriaxError(f"{p}: {len(body)} data row(s); at least {MIN_ROWS} are needed")
-    data = np.empty((len(body), len(header)))
     for i, r in enumerate(body):
         if len(r) != len(header):
             raise TriaxError(f"{p}: row {i + 2} has {len(r)} cells, the header {len(header)}")
-        for j, c in enumerate(r):
-            try:
-                v = float(c)
-            except ValueError:
-                raise TriaxError(f"{p}: row {i + 2}, column {header[j]}: {c.strip()!r} is not a "
-                                 "number") from None
-            if not math.isfinite(v):
-                raise TriaxError(f"{p}: row {i + 2}, column {header[j]}: {c.strip()} is not finite")
-            data[i, j] = v
-    col = {h: data[:, j] for j, h in enumerate(header)}
+    col = {}
+    for j, h in enumerate(header):
+        cells = [r[j].strip() for r in body]
+        try:
+            v = np.array([float(c) for c in cells])
+        except ValueError:
+            if h not in COLUMNS:
+                continue                  # a non-numeric extra column is not ours to judge
+            k = next(i for i, c in enumerate(cells) if not _is_float(c))
+            raise TriaxError(f"{p}: row {k + 2}, column {h}: {cells[k]!r} is not a number") from None
+        if h in COLUMNS and not np.all(np.isfinite(v)):
+            k = int(np.nonzero(~np.isfinite(v))[0][0])
+            raise TriaxError(f"{p}: row {k + 2}, column {h}: {cells[k]} is not finite")
+        col[h] = v
     e1, s1, s3 = col["eps1"], col["sigma1"], col["sigma3"]
-    if not 0 <= e1[0] < 1e-3:
+    if not -1e-6 <= e1[0] < 1e-3:
         raise TriaxError(f"{p}: column eps1 must start at 0 (got {e1[0]:g})")
     d = np.diff(e1)
     if np.any(d <= 0):
@@ -402,8 +422,7 @@ def write_run(folder, history: TriaxHistory, config: Mapping, results: Mapping |
     f = Path(folder)
     f.mkdir(parents=True, exist_ok=True)
     if results is None:
-        m = measure(history)
-        results = {k: getattr(m, k) for k, *_ in _RESULT_NUM}
+        results = measure(history).results()
     cols = {"eps1": history.eps1, "eps_v": history.eps_v, "sigma1": history.sigma1,
             "sigma3": history.sigma3, **dict(history.extra)}
     lines = [",".join(cols)]

@@ -23,6 +23,7 @@ of a run used is missed by more than --tol degrees (nothing is written then).
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 HELP = "fit the Cosserat material (G, nu, friction law, dilatancy) to DEM triax runs -> material TOML"
@@ -85,16 +86,21 @@ def run(args) -> int:
     if args.base is not None:
         if not Path(args.base).is_file():
             raise FileNotFoundError(f"--base {args.base}: no such file")
-        base = Material.from_toml(args.base)
-        if base.model != "sand":
-            base = Material.from_dict({**{k: v for k, v in base.to_dict().items()
-                                          if k in ("d50", "l", "K0", "G", "Gc")}, "model": "sand"})
+        b = Material.from_toml(args.base)
+        base = Material(G=b.G, nu=b.nu, Gc=b.Gc, d50=b.d50, l=b.l, K0=b.K0, e0=b.e0)
     runs = [read_run(p) for p in args.runs]       # all input validated before any fitting
     cal = calibrate_runs(runs, args.sigma_ref, pick=args.pick, tol_deg=args.tol,
                          mode=args.element.replace("-", "_"), dilatancy=args.dilatancy,
                          elastic=args.elastic, window=args.smooth, res_from=args.res_from,
                          eps_E=args.eps_elastic, base=base)
     print(format_calibration(cal))
+    ss = cal.simple_shear["phi_w_peak_deg"]
+    phi_dem = max(f.dem.phi_max_deg for f in cal.fits if f.label in cal.used)
+    if ss is not None and ss > phi_dem + 5.0:
+        print(f"dembc calibrate: note: in simple shear this material mobilizes phi_w = {ss:.1f} deg "
+              f"against the DEM's triaxial phi_max = {phi_dem:.1f} deg: the Drucker-Prager cone fitted "
+              "in triaxial compression overestimates plane-strain friction (see --element "
+              "plane-strain, docs/calibration.md)", file=sys.stderr)
     cal.check()                                   # misfit > --tol: exit 2, nothing written
     cal.write(out)
     print(f"wrote {out}")
