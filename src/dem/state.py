@@ -8,8 +8,9 @@ from collections import namedtuple
 #: rigid bodies (Nb): position (wrapped in periodic directions), half-step velocity and
 #: angular velocity (global), orientation quaternion (w, x, y, z; body -> global),
 #: global angular momentum (aspherical bodies), mass, principal inertia, flags
-#: (bit 0 aspherical, bit 1 fixed), member CSR, accumulated rotation, last load.
-Bodies = namedtuple("Bodies", "x v q w L m I flag first theta F T")
+#: (bit 0 aspherical, bit 1 kinematic), member CSR, accumulated rotation and unwrapped
+#: displacement (integrals of w and v), last load (contact force and torque).
+Bodies = namedtuple("Bodies", "x v q w L m I flag first theta u F T")
 
 #: member spheres (Ns): global position (= body position + lever), lever R(q) p,
 #: body-frame offset p, radius, owning body, material id, position at the last build,

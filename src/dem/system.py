@@ -309,6 +309,55 @@ class System:
                 return i
         raise ValueError(f"no wall named {name!r} (have {[w.name for w in self.walls]})")
 
+    def set_material(self, material: int, **changes):
+        """Change material properties between runs (e.g. the reduced friction of specimen
+        preparation): ``set_material(g, friction_deg=5.0, rolling=False)``.  Contact
+        histories are kept; stiffness changes apply to the next force evaluation."""
+        from dataclasses import replace
+
+        self._check_material(material)
+        self.materials[material] = replace(self.materials[material], **changes)
+        if self._ready:
+            self._build_contact_tables()
+
+    def _build_contact_tables(self):
+        from .state import Contact
+
+        E = np.array([m.E_c for m in self.materials])
+        nu = np.array([m.nu_c for m in self.materials])
+        phi = np.array([m.friction_deg for m in self.materials])
+        tanphi = np.tan(np.radians(np.minimum(phi[:, None], phi[None, :])))
+        rolling = np.array([m.rolling for m in self.materials])
+        roll_on = rolling[:, None] & rolling[None, :]
+        beta = np.array([m.beta for m in self.materials], float)
+        eta = np.array([m.eta for m in self.materials], float)
+        cm = self.contact
+        has_roll = bool(roll_on.any())
+        if self._ready and has_roll and self.P.mr.shape[0] != self.P.fs.shape[0]:
+            self.P = self.P._replace(mr=np.zeros_like(self.P.fs))  # start tracking moments
+        self.C = Contact(E, nu, tanphi, roll_on, beta, eta, 1 if cm.stiffness == "constant" else 0,
+                         float(cm.kn), float(cm.ks), bool(cm.reproject),
+                         has_roll or (self._ready and self.P.mr.shape[0] == self.P.fs.shape[0]
+                                      and self.P.mr.shape[0] > 0))
+
+    def set_damping(self, damping: float):
+        """Cundall damping alpha_d for the following steps."""
+        if not 0.0 <= damping < 1.0:
+            raise ValueError(f"damping alpha_d = {damping} must be in [0, 1)")
+        self.damping = float(damping)
+        if self._ready:
+            self.S = self.S._replace(damping=self.damping)
+
+    def unbalanced_force(self) -> float:
+        """YADE's unbalanced-force ratio: mean |F + m g| over free bodies / mean |contact force|."""
+        self._ensure_ready()
+        B = self.B
+        free = (B.flag & 2) == 0
+        res = np.linalg.norm(B.F[free] + B.m[free, None] * self.gravity, axis=1).mean() if free.any() else 0.0
+        cs = self.contacts()
+        mags = np.concatenate([np.linalg.norm(cs.force, axis=1), np.linalg.norm(cs.w_force, axis=1)])
+        return float(res / mags.mean()) if len(mags) and mags.mean() > 0 else float("inf")
+
     # ------------------------------------------------------------------ wall control
     def set_wall_velocity(self, wall: int, velocity):
         """Prescribed wall velocity (m/s); a servo still overrides its own direction."""
@@ -417,7 +466,7 @@ class System:
                    "m": [B.m.copy()], "I": [B.I.copy()], "flag": [B.flag.copy()],
                    "nmem": [np.diff(B.first)]}
         self._mem = {"pb": [M.pb.copy()], "rad": [M.rad.copy()], "mat": [M.mat.copy()]}
-        self._keep = dict(theta=B.theta.copy(), L=B.L.copy(), P=self.P, WR=self.WR,
+        self._keep = dict(theta=B.theta.copy(), u=B.u.copy(), L=B.L.copy(), P=self.P, WR=self.WR,
                           WS=self.WS, x0=M.x0.copy())
 
     def _finalize(self):
@@ -449,12 +498,14 @@ class System:
             wb = np.einsum("nji,nj->ni", Rm, bw[asph]) * bI[asph]
             bL[asph] = np.einsum("nij,nj->ni", Rm, wb)
         theta = np.zeros((nb, 3))
+        disp = np.zeros((nb, 3))
         if keep is not None:
             nold = keep["theta"].shape[0]
             theta[:nold] = keep["theta"]
+            disp[:nold] = keep["u"]
             bL[:nold] = keep["L"]
         self.B = Bodies(bx, np.ascontiguousarray(np.concatenate(self._b["v"])), bq, bw, bL,
-                        np.concatenate(self._b["m"]).astype(float), bI, flag, first, theta,
+                        np.concatenate(self._b["m"]).astype(float), bI, flag, first, theta, disp,
                         np.zeros((nb, 3)), np.zeros((nb, 3)))
         mx = bx[body] + lever
         x0 = mx.copy()
@@ -463,19 +514,8 @@ class System:
                          np.ascontiguousarray(bw[body]))
         self._alias_members()
         # materials
-        nm = len(self.materials)
-        E = np.array([m.E_c for m in self.materials])
-        nu = np.array([m.nu_c for m in self.materials])
-        phi = np.array([m.friction_deg for m in self.materials])
-        tanphi = np.tan(np.radians(np.minimum(phi[:, None], phi[None, :])))
-        rolling = np.array([m.rolling for m in self.materials])
-        roll_on = rolling[:, None] & rolling[None, :]
-        beta = np.array([m.beta for m in self.materials], float)
-        eta = np.array([m.eta for m in self.materials], float)
-        cm = self.contact
-        has_roll = bool(roll_on.any())
-        self.C = Contact(E, nu, tanphi, roll_on, beta, eta, 1 if cm.stiffness == "constant" else 0,
-                         float(cm.kn), float(cm.ks), bool(cm.reproject), has_roll)
+        self._ready = False
+        self._build_contact_tables()
         # scalars
         r_min, r_max = float(rad.min()), float(rad.max())
         skin = self._skin_user if self._skin_user is not None else 0.5 * r_min

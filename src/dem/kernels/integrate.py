@@ -28,7 +28,7 @@ def _damp(a, v, dt, alpha):
 
 
 @njit(**JIT_PAR)
-def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bF, bT,
+def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bu, bF, bT,
                      mx, mlev, mpb, mx0, mv, mw,
                      f_buf, t_buf, gravity, dt, damping, mass_scale, period,
                      bdisp2, bbad, vmax, alias):
@@ -37,6 +37,7 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bF, bT,
     Members get their position x = X + lever, velocity V + W x lever and spin W
     (``alias``: a system of spheres only, whose member arrays *are* the body arrays).
 
+    Accumulates the unwrapped displacement bu and rotation btheta (integrals of v and w).
     Writes bF/bT (total load of this step, torque about the body centre), bdisp2[b]
     (largest squared member displacement since the last list build) and bbad[b]
     (1 if the body's velocity became non-finite or exceeded vmax).
@@ -106,6 +107,9 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bF, bT,
         bv[b, 0] = vx
         bv[b, 1] = vy
         bv[b, 2] = vz
+        bu[b, 0] += dt * vx  # unwrapped displacement (periodic directions)
+        bu[b, 1] += dt * vy
+        bu[b, 2] += dt * vz
         bx[b, 0] = wrap(bx[b, 0] + dt * vx, period[0])
         bx[b, 1] = wrap(bx[b, 1] + dt * vy, period[1])
         bx[b, 2] = wrap(bx[b, 2] + dt * vz, period[2])

@@ -92,7 +92,7 @@ def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock):
                         WK.sc_key, WK.sc_int, WK.sc_geo, WK.sc_slot,
                         BUF.f, BUF.t, WK.wf, WK.wt, WK.wk, WK.wn, WK.overflow)
         servo_and_move(WS, WK, dt)
-        integrate_bodies(B.x, B.v, B.q, B.w, B.L, B.m, B.I, B.flag, B.first, B.theta, B.F, B.T,
+        integrate_bodies(B.x, B.v, B.q, B.w, B.L, B.m, B.I, B.flag, B.first, B.theta, B.u, B.F, B.T,
                          M.x, M.lever, M.pb, M.x0, M.v, M.w,
                          BUF.f, BUF.t, S.gravity, dt, S.damping, S.mass_scale, S.period,
                          BUF.disp2, BUF.bad, S.vmax, S.alias)

@@ -1,0 +1,53 @@
+"""Run one direct interface shear test (paper section 4.1) into a run folder.
+
+    dembc shear --rn 0.5 --model clumps --preset quick -o runs/rn0.5
+    dembc shear --rn 1 --preset paper --set inertial_number=2.5e-4 -o runs/rate_check
+    dembc shear ... -o runs/rn0.5 --resume          # continue an interrupted run
+
+The folder gets config.json, specimen.npz, history.csv, particles.pvd (+ VTU files for
+ParaView), profiles.csv and, at the end, stats.json (read by ``dembc fit``).
+"""
+from __future__ import annotations
+
+HELP = "run one DEM interface shear test (one R_n, one particle model)"
+
+
+def add_arguments(p):
+    p.add_argument("--rn", type=float, required=True, help="normalized roughness R_n = h_g/d50 (>= 0)")
+    p.add_argument("--model", choices=("clumps", "spheres"), default="spheres")
+    p.add_argument("--preset", default="quick", help="paper | quick | tiny (default quick)")
+    p.add_argument("--config", help="TOML file of shear-test parameters (see docs/shear_box.md)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one parameter (repeatable), e.g. --set height=0.012")
+    p.add_argument("-o", "--output", required=True, help="run folder")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run in the folder")
+    p.add_argument("--threads", type=int, default=0, help="numba threads (default: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args) -> int:
+    from ._options import overrides
+
+    ov = overrides(args.config, args.set)
+    if args.threads:
+        ov["threads"] = args.threads
+    from dem.scenarios.shear_box import make_config, run_shear
+
+    cfg = make_config(args.preset, args.rn, args.model, ov)
+    stats = run_shear(cfg, args.output, resume=args.resume, progress=not args.quiet,
+                      log=(lambda *a: None) if args.quiet else print)
+    print(summary_line(stats, args.output))
+    return 0
+
+
+def summary_line(stats: dict, folder) -> str:
+    r, c = stats["results"], stats["config"]
+
+    def f(v, fmt):
+        return "-" if v is None else format(v, fmt)
+
+    return (f"{folder}: {c['model']} R_n={c['Rn']:g} e0={c['e0']:.3f} phi_peak={f(r['phi_peak_deg'], '.1f')} "
+            f"phi_res={f(r['phi_res_deg'], '.1f')} deg eps_v_res={r['eps_v_res'] * 100:.2f}% "
+            f"B={f(r['B'], '.2f')} A={f(r['A'], '.3f')} C={f(r['C'], '.2f')} "
+            f"t_s={f(r['t_s_d50'], '.1f')} d50 I_max={r['inertial_number_max']:.2g} "
+            f"({stats['run']['wall_clock_s']:.0f} s)")
