@@ -190,10 +190,14 @@ EPS_PEAK_SCALE = 0.01
 PEAK_TEMPERATURE_DEG = 0.2
 
 
-def _peak_location(eps1, phi_deg, temperature: float = PEAK_TEMPERATURE_DEG) -> float:
-    """Soft-max location of the peak, ``sum eps1 w / sum w`` with ``w = exp((phi - phi_max)/T)``:
-    varies smoothly with the curve (a fit residual; the reported eps1_peak is the argmax)."""
-    ph = np.asarray(phi_deg, float)
+def _peak_location(eps1, phi_deg, window: int = 1,
+                   temperature: float = PEAK_TEMPERATURE_DEG) -> float:
+    """Soft-max location of the peak, ``sum eps1 w / sum w`` with ``w = exp((phi - phi_max)/T)``
+    on the moving-averaged curve: varies smoothly with the curve (a fit residual; the reported
+    eps1_peak is the argmax)."""
+    from bridge.triax import moving_average
+
+    ph = moving_average(phi_deg, window)
     w = np.exp((ph - ph.max()) / temperature)
     return float(np.sum(np.asarray(eps1, float) * w) / np.sum(w))
 
@@ -248,15 +252,17 @@ def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
               nu: float | None = None, base=None, mode: str = "triaxial",
               dilatancy: str = "cap", elastic: str = "secant", window: int = 1,
               res_from: float = RES_FROM, eps_E: float = EPS_ELASTIC, e0: float | None = None,
-              key_weight: float = 2.0, peak_weight: float = 1.0, residual_weight: float = 1.0, label: str = "curve", model: str = "-",
-              max_step: float = MAX_STEP) -> RunFit:
+              key_weight: float = 2.0, peak_weight: float = 1.0, residual_weight: float = 1.0,
+              label: str = "curve", model: str = "-", max_step: float = MAX_STEP) -> RunFit:
     """Fit the "sand" law to one triaxial curve (compression positive, Pa).
 
     ``E``, ``nu`` default to the curve's own 0.1 % secant (or tangent, ``elastic``) values.
-    Residuals [deg]: ``(phi_fe - phi_dem)/sqrt(N)`` at the N DEM rows, and
-    ``key_weight * (phi_max_fe - phi_max_dem)``, ``key_weight * (phi_res_fe - phi_res_dem)``.
+    Residuals [deg]: ``(phi_fe - phi_dem)/sqrt(N)`` at the N DEM rows;
+    ``key_weight * (phi_max_fe - phi_max_dem)`` and ``key_weight * (phi_res_fe - phi_res_dem)``;
+    ``peak_weight * (soft-max peak location difference)/0.01``; ``residual_weight *
+    (law's residual angle in the element test - phi_res_dem)`` (docs/calibration.md §7).
     Parameters ``sin phip``, ``sin phi0/sin phip``, ``sin phir/sin phip``, ``ln gamma_p``,
-    ``ln gamma_r`` with bounds; a few starts from the DEM measures, the best kept.
+    ``ln gamma_r`` with bounds; starts from the DEM measures, the best of two kept.
     """
     from scipy.optimize import brentq, least_squares
 
@@ -292,7 +298,7 @@ def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
         sr = math.sin(math.radians(mat.phir_deg))
         return math.degrees(math.asin(float(sin_triaxial(sr)) if mode == "triaxial" else sr))
 
-    epk_dem = _peak_location(eps1, phi_dem)
+    epk_dem = _peak_location(eps1, phi_dem, window)
 
     def run(mat):
         fe = element_test(mat, sigma_c, emax, mode=mode, max_step=max_step)
@@ -309,7 +315,7 @@ def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
         return np.concatenate([(ph - phi_dem) / math.sqrt(N),
                                [key_weight * (m.phi_max_deg - dem.phi_max_deg),
                                 key_weight * (m.phi_res_deg - dem.phi_res_deg),
-                                peak_weight * (_peak_location(eps1, ph) - epk_dem) / EPS_PEAK_SCALE,
+                                peak_weight * (_peak_location(eps1, ph, window) - epk_dem) / EPS_PEAK_SCALE,
                                 residual_weight * (steady_res(mat) - dem.phi_res_deg)]])
 
     # starting points from the DEM measures (inverse of the DP map where it is closed form)
@@ -324,6 +330,7 @@ def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
     ar0 = max(sr0 / sp0, 0.03)
     starts = [np.array([f * sp0, a * ar0, ar0, math.log(g * gp0), math.log(k * gr0)])
               for f in (1.0, 0.97) for a, g, k in ((0.5, 1.0, 1.0), (0.9, 0.5, 3.0))]
+
     def clip(x):
         return np.clip(x, np.array(lo) + 1e-12, np.array(hi) - 1e-12)
 
@@ -351,15 +358,9 @@ def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
 
     best, nfev = solve(None, starts)
     cap = None
-    capped = False
     if dilatancy == "cap":
         # lower psi_max until the element test's psi equals the DEM's (Rowe can only be lowered)
         for _ in range(3):
-            mat = _material(base, G, nu, best.x, cap, e0)
-            psi_fe = measure(run(mat)[1], window=window, res_from=res_from, eps_E=eps_E).psi_deg
-            if psi_fe <= dem.psi_deg + 0.01:
-                break
-
             def f(c, x=best.x):
                 try:
                     on = run(_material(base, G, nu, x, c, e0))[1]
@@ -367,20 +368,27 @@ def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
                     return 1.0
                 return measure(on, window=window, res_from=res_from, eps_E=eps_E).psi_deg - dem.psi_deg
 
+            d = f(cap)
+            if d <= 0.01 and (cap is None or d >= -0.01):
+                break
             if dem.psi_deg <= 0 or f(0.0) >= 0:
                 cap = max(dem.psi_deg, 0.0)
+            elif f(89.9) <= 0:          # Rowe alone stays below the DEM's psi: no cap
+                cap = None
             else:
                 cap = brentq(f, 0.0, 89.9, xtol=1e-6)
-            capped = True
             best, n2 = solve(cap, [best.x])
             nfev += n2
     mat = _material(base, G, nu, best.x, cap, e0)
-    fe, on = run(mat)
+    try:
+        fe, on = run(mat)
+    except ElementTestError as exc:
+        raise ValueError(f"{label}: the fitted material fails in the element test ({exc})") from None
     fm = measure(on, window=window, res_from=res_from, eps_E=eps_E)
     rms = float(np.sqrt(np.mean((on.phi_deg - phi_dem) ** 2)))
     return RunFit(label=label, sigma_c=float(sigma_c), model=model, material=mat, dem=dem, fe=fm,
                   rms_deg=rms, nfev=nfev, success=bool(best.success), message=str(best.message),
-                  mode=mode, dilatancy=dilatancy, elastic=elastic, psi_cap_active=capped,
+                  mode=mode, dilatancy=dilatancy, elastic=elastic, psi_cap_active=cap is not None,
                   fe_history=fe)
 
 
