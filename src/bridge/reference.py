@@ -111,3 +111,15 @@ def value(quantity: str, Rn: float, model: str = "clumps") -> float | None:
         if rn == Rn:
             return v
     return None
+
+#: Section 3 (Fig. 5 caption and text), triaxial compression of spheres with contact
+#: moments at sigma_c = 200 kPa, linear contact law: E, nu, phi_max, psi.
+TRIAX_SPHERES_200K = {"E": 80e6, "nu": 0.25, "phi_max_deg": 42.0, "psi_deg": 30.0}
+
+#: Section 3 (Fig. 4 and text), clumps at sigma_c = 200 kPa: relative changes caused by
+#: E_c / 3 and by mu - 20 % (26 -> 21 deg); eps1 at phi_max is 5-7 % (Fig. 4A).
+TRIAX_SENSITIVITY = {
+    "E_c/3": {"E": -0.60, "phi_max_deg": -0.03, "eps_v_max": -0.10, "eps1_peak": +0.50},
+    "mu*0.8": {"phi_max_deg": -0.10, "eps_v_max": -0.20},
+}
+TRIAX_EPS1_PEAK_RANGE = (0.05, 0.07)

@@ -188,7 +188,7 @@ PRESETS = {
                   residual=(6.5e-3, 7.5e-3), u_profile=7e-3),
     # reduced: periodic 16 x 6 x 20 d50, sheared to 14 d50 (minutes)
     "quick": dict(mode="periodic", length=8e-3, width=3e-3, height=10e-3, u_max=7e-3,
-                  residual=(6e-3, 7e-3)),
+                  residual=(6e-3, 7e-3), dt_safety=0.7),
     # tests only: a few hundred grains, fast loading (not quasi-static)
     "tiny": dict(mode="periodic", length=4e-3, width=3e-3, height=4e-3, u_max=6e-4,
                  residual=(4e-4, 6e-4), inertial_number=1e-2, prep_growth=6, prep_steps=500,
@@ -504,22 +504,34 @@ class ShearRun:
                 "kinetic_energy": s.kinetic_energy(), "z_top": sp.top_height(), "leaked": leaked}
 
     def measured_inertial_number(self) -> float:
-        """I from the steepest velocity gradient of the 1 d50 velocity profile (3-cell fit)."""
+        """I = gamma_dot d50 sqrt(rho/sigma_n) in the shear zone: gamma_dot is the largest mean
+        shear rate across any 5 d50 thick band of the x-velocity profile, from the grains'
+        displacement since the previous history row (1 d50 bins; time-averaged, so contact
+        rattling does not count)."""
         s, cfg = self.sp.system, self.cfg
+        prev = self.state.get("u_prev")  # (time, x-displacements) at the previous row
+        now = (s.time, s.B.u[:, 0].tolist())
+        self.state["u_prev"] = now
+        if prev is None or now[0] <= prev[0]:
+            return float("nan")
+        vel = (np.asarray(now[1]) - np.asarray(prev[1])) / (now[0] - prev[0])
         z = s.B.x[:, 2]
         edges = np.arange(0.0, self.sp.top_height() + cfg.d50, cfg.d50)
         idx = np.digitize(z, edges) - 1
         ok = (idx >= 0) & (idx < len(edges) - 1)
         cnt = np.bincount(idx[ok], minlength=len(edges) - 1)
-        vx = np.bincount(idx[ok], s.B.v[ok, 0], minlength=len(edges) - 1)
+        vx = np.bincount(idx[ok], vel[ok], minlength=len(edges) - 1)
         good = cnt >= 3
-        if good.sum() < 3:
+        if good.sum() < 6:
             return float("nan")
         zc = (edges[:-1] + 0.5 * cfg.d50)[good]
         v = vx[good] / cnt[good]
-        g = np.abs(np.gradient(v, zc))
-        gs = np.convolve(g, np.ones(3) / 3, mode="same")
-        return float(measure.inertial_number(gs.max(), cfg.d50, cfg.density * cfg.density_scaling,
+        w = 5.0 * cfg.d50
+        zs = zc[zc + w <= zc[-1]]
+        if len(zs) == 0:
+            return float("nan")
+        rate = np.max(np.abs(np.interp(zs + w, zc, v) - np.interp(zs, zc, v))) / w
+        return float(measure.inertial_number(rate, cfg.d50, cfg.density * cfg.density_scaling,
                                              cfg.sigma_n))
 
     def interface_sample(self) -> dict:
@@ -575,8 +587,6 @@ class ShearRun:
             u = self.u_x()
             row = self.global_row()
             history.append(row)
-            if progress_bar is not None:
-                progress_bar(u, row, max(n, 1) / max(time.time() - t_chunk, 1e-9))
             if u >= st["next_snap"] - 1e-12 and snapshot_cb is not None:
                 snapshot_cb(st["snap_index"])
                 st["snap_index"] += 1
@@ -595,6 +605,8 @@ class ShearRun:
                 t_run = time.time()
                 checkpoint_cb()
                 last_ckpt = time.time()
+            if progress_bar is not None:  # last: an interrupt here loses nothing
+                progress_bar(u, row, max(n, 1) / max(time.time() - t_chunk, 1e-9))
         st["t_shear_s"] += time.time() - t_run
         if "profile" not in st:
             st["profile"] = self.profile_snapshot()

@@ -1,0 +1,154 @@
+"""The interface shear scenario (issue 4): geometry, servo, resume, bad input."""
+import json
+import math
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from dem.materials import Material
+from dem.scenarios import shear_box as sb
+from dem.system import System
+from dem.walls import Plane, saw_tooth
+
+
+@pytest.mark.parametrize("Rn", [1.0, 0.5, 0.01])
+def test_saw_tooth_geometry_tips_valleys_and_flank_angle(Rn):
+    d50 = 5e-4
+    m = saw_tooth(Rn, d50, 0.0, 4e-3, 2e-3, ny=2)
+    v = m.vertices
+    sg = 2 * d50
+    tips = v[np.isclose(v[:, 2], Rn * d50)]
+    valleys = v[np.isclose(v[:, 2], 0.0)]
+    assert np.allclose(np.mod(tips[:, 0] / sg, 1.0), 0.5)  # tips at (k + 1/2) s_g
+    assert np.allclose(np.mod(valleys[:, 0] / sg + 1e-12, 1.0), 0.0, atol=1e-9)  # valleys at k s_g
+    a, b, c = (v[m.faces[:, k]] for k in range(3))
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    incl = np.degrees(np.arccos(np.abs(n[:, 2])))
+    assert np.allclose(incl, math.degrees(math.atan(Rn)), atol=1e-9)  # flank = atan(2 h_g / s_g)
+    if Rn == 1.0:
+        assert np.allclose(incl, 45.0)  # the paper's statement
+
+
+def test_servo_holds_sigma_n_on_elastic_packing():
+    """Frictionless FCC packing between a fixed bottom and a servo-controlled top plane."""
+    r = 5e-4
+    a = 2 * math.sqrt(2) * r * 0.995
+    base = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]])
+    nc, nz = 3, 4
+    cells = np.array([(i, j, k) for i in range(nc) for j in range(nc) for k in range(nz)])
+    x = ((cells[:, None, :] + base[None]) * a).reshape(-1, 3) + [0.25 * a, 0.25 * a, r]
+    L = nc * a
+    x[:, :2] = np.mod(x[:, :2], L)
+    s = System(period=(L, L, 0), gravity=(0, 0, 0), damping=0.2, threads=1)
+    g = s.add_material(Material(friction_deg=0.0))
+    s.add_spheres(x, r, g)
+    s.add_wall("bottom", Plane((0, 0, 0), (0, 0, 1)), g)
+    ztop = x[:, 2].max() + r
+    top = s.add_wall("top", Plane((0, 0, ztop), (0, 0, -1)), g)
+    sigma = 2e5
+    target = sigma * L * L
+    s.set_servo(top, (0, 0, 1), target, gain=0.3, vmax=0.05)
+    s.run(20000)
+    Ns = []
+    for _ in range(50):
+        s.run(40)
+        Ns.append(s.wall_force(top)[2])
+    assert abs(np.mean(Ns) / target - 1) < 0.02
+    assert np.max(np.abs(np.array(Ns) / target - 1)) < 0.05
+    # the top plate carries what the bottom carries (static equilibrium)
+    assert -s.wall_force(0)[2] == pytest.approx(s.wall_force(top)[2], rel=0.02)
+
+
+def test_config_validation_messages():
+    with pytest.raises(ValueError, match="R_n = -0.1"):
+        sb.make_config("quick", Rn=-0.1)
+    with pytest.raises(ValueError, match="unknown preset"):
+        sb.make_config("huge", Rn=0.5)
+    with pytest.raises(ValueError, match="smaller than 4 d_max"):
+        sb.make_config("quick", Rn=0.5, overrides={"width": 2e-3})
+    with pytest.raises(ValueError, match="below what the grading can reach"):
+        sb.make_config("quick", Rn=0.5, overrides={"e0": 0.2})
+    with pytest.raises(ValueError, match="unknown shear-test parameter"):
+        sb.make_config("quick", Rn=0.5, overrides={"heigth": 0.01})
+    cfg = sb.make_config("quick", Rn=0.5, model="clumps")
+    assert cfg.grain_friction == 26.0 and cfg.mode == "periodic"
+    assert sb.make_config("quick", Rn=0.5).grain_friction == 18.0
+    # I = v d50 sqrt(rho/sigma_n) / h_ref
+    I = cfg.shear_velocity / (cfg.h_ref_d50 * cfg.d50) * cfg.d50 * math.sqrt(cfg.density / cfg.sigma_n)
+    assert I == pytest.approx(1e-3, rel=1e-12)
+
+
+@pytest.mark.parametrize("args,match", [
+    (["--rn", "-1"], "R_n = -1"),
+    (["--rn", "0.5", "--preset", "nope"], "unknown preset"),
+    (["--rn", "0.5", "--set", "length=1e-3"], "smaller than 4 d_max"),
+    (["--rn", "0.5", "--set", "e0=0.1"], "below what the grading"),
+])
+def test_shear_cli_bad_input_exits_2_writes_nothing(tmp_path, capsys, args, match):
+    from bridge.cli import main
+
+    out = tmp_path / "run"
+    code = main(["shear", *args, "-o", str(out), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and match in err[0] and err[0].startswith("dembc shear: error:")
+    assert not out.exists()
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("tiny")
+    cfg = sb.make_config("tiny", Rn=1.0, model="spheres", overrides={"threads": 1})
+    stats = sb.run_shear(cfg, root / "a", progress=False, log=lambda *a: None)
+    return cfg, root, stats
+
+
+def test_tiny_run_folder_and_stats_contract(tiny_run):
+    from bridge.stats import InterfaceStats
+
+    cfg, root, stats = tiny_run
+    folder = root / "a"
+    for f in ("config.json", "specimen.npz", "history.csv", "profiles.csv", "particles.pvd", "stats.json"):
+        assert (folder / f).exists(), f
+    assert not (folder / "checkpoint.npz").exists()
+    st = InterfaceStats.read(folder / "stats.json")  # the bridge reads what the DEM writes
+    assert st.config["Rn"] == 1.0
+    r = stats["results"]
+    assert 20.0 < r["phi_peak_deg"] < 70.0  # a dense granular layer on a rough wall
+    assert r["u_x"] == pytest.approx(cfg.u_max, rel=0.02)
+    assert abs(r["sigma_n_err_res"]) < 0.05
+
+
+def test_resume_after_interruption_matches_uninterrupted_run(tiny_run):
+    cfg, root, stats = tiny_run
+    b = root / "b"
+    b.mkdir()
+    for f in ("specimen.npz", "specimen.json"):  # same specimen, shearing only
+        shutil.copy(root / "a" / f, b / f)
+    a_hist = (root / "a" / "history.csv").read_text().splitlines()
+
+    class Stop(Exception):
+        pass
+
+    calls = {"n": 0}
+    orig = sb._ProgressBar.update
+
+    def interrupt(self, u, row, sps):
+        calls["n"] += 1
+        if calls["n"] == 12:
+            raise KeyboardInterrupt
+
+    sb._ProgressBar.update = interrupt
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            sb.run_shear(cfg, b, resume=True, progress=True, log=lambda *a: None)
+    finally:
+        sb._ProgressBar.update = orig
+    assert (b / "checkpoint.npz").exists() and not (b / "stats.json").exists()
+    stats_b = sb.run_shear(cfg, b, resume=True, progress=False, log=lambda *a: None)
+    assert stats_b["results"] == stats["results"]
+    assert (b / "history.csv").read_text().splitlines() == a_hist
+    assert sb.run_shear(cfg, b, resume=True, progress=False, log=lambda *a: None)["results"] == stats["results"]
