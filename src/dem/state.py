@@ -25,9 +25,11 @@ Geometry = namedtuple("Geometry", "pl_p0 pl_n pl_wall tr_v tr_n tr_wall tr_base 
                                   "edge_t vd_start vd_dir feat_wall "
                                   "tg_origin tg_size tg_n tg_off tg_cstart tg_tri")
 
-#: wall motion and loads (Nw).
+#: wall motion and loads (Nw); force_sum accumulates the force of every step and n_sum[0]
+#: counts the steps, so that callers can read averages over an interval.
 WallState = namedtuple("WallState", "disp disp0 vel vel_presc mat radf origin force torque kn_sum "
-                                    "ncontact servo_dir servo_target servo_gain servo_vmax")
+                                    "ncontact servo_dir servo_target servo_gain servo_vmax "
+                                    "force_sum n_sum")
 
 #: member rows near walls, their candidate features and contact slots.
 WallRows = namedtuple("WallRows", "chunk_r rows start feat key rec")

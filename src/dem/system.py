@@ -405,6 +405,18 @@ class System:
         self._ensure_ready()
         return self.WS.force[wall].copy()
 
+    def mean_wall_forces(self, reset: bool = True) -> np.ndarray:
+        """Forces (Nw, 3) of the grains on the walls averaged over the steps since the last
+        reset (the instantaneous force if no step was run)."""
+        self._ensure_ready()
+        WS = self.WS
+        n = WS.n_sum[0]
+        out = WS.force_sum / n if n > 0 else WS.force.copy()
+        if reset:
+            WS.force_sum[:] = 0.0
+            WS.n_sum[0] = 0.0
+        return out[:len(self.walls)].copy()
+
     def wall_torque(self, wall: int) -> np.ndarray:
         """Torque (N m) of the grains' forces about the wall's origin (+ displacement)."""
         self._ensure_ready()
@@ -649,7 +661,8 @@ class System:
         nw1 = max(nw, 1)
         z3 = lambda: np.zeros((nw1, 3))  # noqa: E731
         WS = WallState(z3(), z3(), z3(), z3(), np.zeros(nw1, np.int64), np.ones(nw1), z3(), z3(), z3(),
-                       np.zeros(nw1), np.zeros(nw1), z3(), np.zeros(nw1), np.zeros(nw1), np.zeros(nw1))
+                       np.zeros(nw1), np.zeros(nw1), z3(), np.zeros(nw1), np.zeros(nw1), np.zeros(nw1),
+                       z3(), np.zeros(1))
         for wi, w in enumerate(self.walls):
             WS.vel[wi] = w.velocity
             WS.vel_presc[wi] = w.velocity
@@ -663,7 +676,8 @@ class System:
         if keep is not None and keep["WS"] is not None:
             old = keep["WS"]
             n_old = min(len(old.disp), nw)
-            for name in ("disp", "disp0", "vel", "force", "torque", "kn_sum", "ncontact"):
+            for name in ("disp", "disp0", "vel", "force", "torque", "kn_sum", "ncontact", "force_sum",
+                         "n_sum"):
                 getattr(WS, name)[:n_old] = getattr(old, name)[:n_old]
         self.WS = WS
         self._geom_ready = True

@@ -23,6 +23,7 @@ def servo_and_move(WS, WK, dt):
     """Reduce wall loads, apply the force servos, move the walls by one step."""
     nw = WS.disp.shape[0]
     nch = WK.wf.shape[0]
+    WS.n_sum[0] += 1.0
     for w in range(nw):
         for d in range(3):
             sf = 0.0
@@ -34,6 +35,7 @@ def servo_and_move(WS, WK, dt):
                 WK.wt[c, w, d] = 0.0
             WS.force[w, d] = sf
             WS.torque[w, d] = st
+            WS.force_sum[w, d] += sf
         kw = 0.0
         nc = 0.0
         for c in range(nch):

@@ -470,6 +470,7 @@ class ShearRun:
         sp.info["x_wall0"] = {k: float(s.WS.disp[w, 0]) for k, w in sp.walls.items()}
         sp.info["step0"] = s.step
         sp.info["time0"] = s.time
+        s.mean_wall_forces(reset=True)
         self.X0 = s.B.x.copy()
 
     def u_x(self) -> float:
@@ -478,14 +479,22 @@ class ShearRun:
 
     # ---------------------------------------------------------------- measures
     def global_row(self) -> dict:
+        """One history row; forces are averaged over the steps since the previous row.
+
+        box: T = -sum F_x of the grains on the top and lateral walls, N = F_z on the top
+        (the paper's phi_w = atan(T/N)); periodic: phi_w = atan(tau_wall/sigma_n) with
+        tau_wall = F_x of the grains on the bottom wall per area.
+        """
         sp, s, cfg = self.sp, self.sp.system, self.cfg
         top = sp.top
-        F = s.WS.force
-        N = float(F[top, 2])
+        F = s.mean_wall_forces()
         if cfg.mode == "periodic":
-            T = float(-F[top, 0])
+            N = cfg.sigma_n * cfg.area
+            T = float(F[sp.walls["bottom"], 0])
         else:
+            N = float(F[top, 2])
             T = float(-(F[top, 0] + F[sp.walls["left"], 0] + F[sp.walls["right"], 0]))
+        N_top = float(F[top, 2])
         Fb = F[sp.walls["bottom"]]
         phi_b = math.degrees(math.atan2(Fb[0], -Fb[2])) if Fb[2] < 0 else float("nan")
         eps_v = measure.volumetric_strain(sp.top_height(), sp.info["z_top0"], cfg.h_g)
@@ -499,7 +508,7 @@ class ShearRun:
         return {"step": s.step, "time": s.time - sp.info["time0"], "u_x": self.u_x(),
                 "phi_w_deg": measure.phi_w_deg(T, N) if N > 0 else float("nan"),
                 "phi_bottom_deg": phi_b, "T": T, "N": N, "eps_v": eps_v,
-                "sigma_n_err": float(measure.normal_stress_error(N, cfg.sigma_n, cfg.area)),
+                "sigma_n_err": float(measure.normal_stress_error(N_top, cfg.sigma_n, cfg.area)),
                 "coordination": coord, "inertial_number": self.measured_inertial_number(),
                 "kinetic_energy": s.kinetic_energy(), "z_top": sp.top_height(), "leaked": leaked}
 

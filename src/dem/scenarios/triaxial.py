@@ -188,10 +188,11 @@ class Triaxial:
         return (self.pos("right") - self.pos("left"), self.pos("back") - self.pos("front"),
                 self.pos("top") - self.pos("bottom"))
 
-    def stresses(self):
-        """(sigma_x, sigma_y, sigma_z) on the right, back and top walls, compression positive."""
+    def stresses(self, F=None):
+        """(sigma_x, sigma_y, sigma_z) on the right, back and top walls, compression positive
+        (wall forces F (Nw, 3): default the last step's)."""
         W, D, H = self.dims()
-        F = self.s.WS.force
+        F = self.s.WS.force if F is None else F
         return (F[self.w["right"], 0] / (D * H), F[self.w["back"], 1] / (W * H),
                 F[self.w["top"], 2] / (W * D))
 
@@ -268,10 +269,11 @@ class Triaxial:
         s.set_wall_velocity(self.w["top"], (0, 0, -v))
         self.servo(("right", "back"), cfg.sigma_c, vmax=max(v, 1e-6))
         step0, t0 = s.step, s.time
+        s.mean_wall_forces(reset=True)
         while True:
             W, D, H = self.dims()
             eps1 = (H0 - H) / H0
-            sx, sy, sz = self.stresses()
+            sx, sy, sz = self.stresses(s.mean_wall_forces())  # averaged since the last row
             row = {"step": s.step - step0, "time": s.time - t0, "eps1": eps1,
                    "eps_v": (W * D * H - V0) / V0, "sigma1": sz, "sigma3": 0.5 * (sx + sy),
                    "sigma_x": sx, "sigma_y": sy, "e": self.void_ratio(),
