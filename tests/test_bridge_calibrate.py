@@ -277,7 +277,7 @@ def test_cli_round_trip_toml_element_test_and_layer(tmp_path, capsys):
     run = T.read_run(runs[0])                  # sigma_c = sigma_ref: this run's fit is written
     dem = run.measures()
     fe = T.measure(__import__("bridge.calibrate", fromlist=["resample"]).resample(
-        element_test(mat, run.sigma_c, 0.2), run.history.eps1))
+        element_test(mat, run.sigma_c, 0.2, mode="plane_strain"), run.history.eps1))  # the default
     assert abs(fe.phi_max_deg - dem.phi_max_deg) < 1.0 and abs(fe.phi_res_deg - dem.phi_res_deg) < 1.0
     assert mat.G == pytest.approx(dem.E / (2 * (1 + dem.nu)), rel=1e-12) and mat.e0 == 0.53
     # the file runs in the FE layer
@@ -395,7 +395,7 @@ def test_misfit_beyond_tol_exit_2_nothing_written(tmp_path, capsys):
     folder = T.write_run(tmp_path / "sc50k", hyperbolic(s3=5e4, phi_max=44.0, E=40e6),
                          {**CONFIG, "sigma_c": 5e4})
     out = tmp_path / "m.toml"
-    assert main(["calibrate", str(folder), "-o", str(out)]) == 2
+    assert main(["calibrate", str(folder), "-o", str(out), "--element", "triaxial"]) == 2
     cap = capsys.readouterr()
     assert "phi_max [deg]" in cap.out and "cannot exceed 42.22 deg" in cap.err
     assert not out.exists()

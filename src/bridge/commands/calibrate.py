@@ -11,10 +11,11 @@ squares so that a homogeneous element test of the material reproduces the DEM fr
 its peak, peak strain and residual; Rowe dilatancy, capped at the DEM's psi (--dilatancy cap).
 The written material is interpolated to --sigma-ref (ln sigma_c) or taken from the nearest run.
 
---element triaxial (default) fits the literal triaxial test: the Drucker-Prager cone then needs
-large DP angles (phi_tx <= 42.22 deg for any phi_DP) and gives a very high friction in simple
-shear (printed).  --element plane-strain takes the DEM's angles as plane-strain
-(Mohr-Coulomb) angles, the condition of the shear layer.  See docs/calibration.md.
+--element plane-strain (default) takes the DEM's angles as Mohr-Coulomb angles and fits them
+in a plane-strain element test, the condition of the shear layer the material is for.
+--element triaxial fits the literal triaxial test: the Drucker-Prager cone then needs large
+DP angles (phi_tx <= 42.22 deg for any phi_DP) and gives a far too high friction in simple
+shear (printed; e.g. 72 deg for a DEM phi_max of 42 deg).  See docs/calibration.md.
 
 Prints a table per run (stats.json, DEM history measures, element test, difference) and
 writes the TOML atomically.  Exit 2 with one line for bad input or when phi_max or phi_res
@@ -39,8 +40,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--pick", default="interpolate", choices=("interpolate", "nearest"),
                         help="several runs: interpolate the fitted parameters to --sigma-ref "
                              "(ln sigma_c; nearest run outside the range) or take the nearest run")
-    parser.add_argument("--element", default="triaxial", choices=("triaxial", "plane-strain"),
-                        help="element test the material is fitted with (default triaxial)")
+    parser.add_argument("--element", default="plane-strain", choices=("triaxial", "plane-strain"),
+                        help="element test the material is fitted with (default plane-strain)")
     parser.add_argument("--dilatancy", default="cap", choices=("cap", "rowe"),
                         help="cap: Rowe, capped so that the element psi does not exceed the DEM's "
                              "(default); rowe: Rowe with phi_cv = phi_r only")
