@@ -46,8 +46,13 @@ def main(argv=None):
     ap.add_argument("--settle", type=int, default=100)
     ap.add_argument("--clumps", action="store_true", help="replace spheres by 4-sphere clumps")
     ap.add_argument("--dt", type=float, default=3.0e-7)
+    ap.add_argument("--cold", action="store_true",
+                    help="compile into an empty Numba cache, so that compile_s is the full compilation")
     a = ap.parse_args(argv)
-    os.environ.setdefault("NUMBA_NUM_THREADS", str(max(a.threads, 1)))
+    if a.cold:
+        import tempfile
+
+        os.environ["NUMBA_CACHE_DIR"] = tempfile.mkdtemp(prefix="dembc-cold-")
     import numpy as np
 
     from dem.materials import ContactModel, Material
@@ -70,7 +75,10 @@ def main(argv=None):
     s._ensure_ready()
     t_setup = time.perf_counter() - t0
     t0 = time.perf_counter()
-    s.run(a.settle)
+    s.run(1)  # compiles the step loop (or loads it from the cache)
+    t_compile = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    s.run(a.settle - 1)
     t_settle = time.perf_counter() - t0
     n = s.n_members
     z0 = 2.0 * np.count_nonzero(s.P.state) / s.n_bodies
@@ -81,8 +89,9 @@ def main(argv=None):
     z1 = 2.0 * np.count_nonzero(s.P.state) / s.n_bodies
     print(f"packing {a.packing}: {s.n_bodies} bodies, {n} member spheres, L = {L:.6g} m, "
           f"threads {a.threads}, dt {s.dt:.3g} s")
-    print(f"setup {t_setup:.2f} s; settle {a.settle} steps {t_settle:.2f} s (includes compilation "
-          f"unless cached)")
+    print(f"setup {t_setup:.2f} s (includes compiling the list builders when cold); "
+          f"settle {a.settle} steps {t_settle:.2f} s")
+    print(f"compile_s={t_compile:.2f} ({'cold cache' if a.cold else 'cached unless sources changed'})")
     print(f"contacts per body {z0:.3f} -> {z1:.3f}; list entries per member "
           f"{len(s.P.pj) / n:.2f}; rebuilds in timed phase {s.n_rebuilds - rb0}")
     print(f"timed {a.steps} steps in {t_loop:.3f} s = {t_loop / a.steps * 1e3:.3f} ms/step")
