@@ -1,0 +1,78 @@
+"""The whole chain, resumable: DEM shear sweep -> fit A, B, C -> FE layers -> report.md.
+
+    dembc pipeline --preset quick -o out/                        # about 20-30 min, 2 cores
+    dembc pipeline --preset quick --model clumps,spheres --rn 2,1,0.75,0.5,0.25,0.1,0.01 -o out/
+    dembc pipeline --preset paper -o paper/ --jobs 2             # the paper's box (days)
+
+Stages (each skipped when its output is up to date; rerun the same command after an
+interruption and it carries on where it stopped):
+
+  1. DEM   OUT/dem/<model>_rn<R_n>/   one shear test per case (like dembc sweep);
+                                     unfinished cases resume from their checkpoint
+  2. fit   OUT/laws_<model>.json      from that model's finished runs (like dembc fit);
+                                     if the fit fails the error goes to
+                                     OUT/laws_<model>.error.json and the FE uses eqs 7-9
+  3. FE    OUT/fe/<model>_rn<R_n>_<mode>/   dembc layer with those laws: fixed for
+                                     R_n >= R_crit, else --fe-bc (kinematic, static or both);
+                                     height, final displacement and sigma_n of the DEM preset
+  4. report OUT/report.md + OUT/report/*.png   (dembc report OUT)
+
+Defaults per preset: quick = spheres at R_n 1, 0.5, 0.25, 0.01 (about 4-8 min per spheres
+case on a 2-core machine; clumps take about 20 min per case, so the full 7 x 2 quick sweep
+takes about 3-4 hours); paper = clumps and spheres at the seven R_n of the paper
+(2, 1, 0.75, 0.5, 0.25, 0.1, 0.01; the paper's 100 x 5 x 20 mm box: days); tiny = spheres at
+1, 0.5, 0.01 (a smoke test, under a minute; not physics).
+
+The FE material (--material auto): OUT/material_<model>.toml or OUT/material.toml when
+there (e.g. dembc calibrate of triaxial runs), else the sand set S0.  Exit status 0 when
+every stage succeeded, 1 when a case or a fit failed (the rest is done and reported),
+2 for invalid input.
+"""
+from __future__ import annotations
+
+HELP = "DEM sweep -> fit -> FE layers -> report, resumable (quick: ~20-30 min on 2 cores)"
+
+
+def add_arguments(p):
+    p.add_argument("--preset", default="quick",
+                   help="DEM preset: quick (default), paper or tiny")
+    p.add_argument("--model", default=None,
+                   help="comma-separated clumps,spheres (default: spheres for quick/tiny, "
+                        "clumps,spheres for paper)")
+    p.add_argument("--rn", default=None,
+                   help="comma-separated R_n (default: 1,0.5,0.25,0.01 for quick; "
+                        "2,1,0.75,0.5,0.25,0.1,0.01 for paper; 1,0.5,0.01 for tiny)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="DEM cases run at the same time (each gets cores/jobs threads)")
+    p.add_argument("--config", help="TOML file of shear-test parameters (as dembc shear)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="DEM parameter override (repeatable), e.g. --set threads=1")
+    p.add_argument("--fe-bc", default="kinematic", choices=("kinematic", "static", "both"),
+                   help="FE wall mode for R_n < R_crit (fixed above; default kinematic)")
+    p.add_argument("--material", default="auto", metavar="auto|plastic|elastic|FILE",
+                   help="FE material (default auto: OUT/material_<model>.toml or "
+                        "OUT/material.toml if there, else the sand set S0)")
+    p.add_argument("--rn-crit", type=float, default=0.75, metavar="RN",
+                   help="fully rough threshold of the fit (default 0.75, the paper's)")
+    p.add_argument("-o", "--output", required=True, help="output folder")
+
+
+def run(args) -> int:
+    from bridge.pipeline import make_settings, run_pipeline
+
+    from ._options import float_list, overrides
+
+    rns = None if args.rn is None else float_list(args.rn, "--rn")
+    models = None
+    if args.model is not None:
+        models = [m.strip() for m in args.model.split(",") if m.strip()]
+        if not models:
+            raise ValueError(f"--model {args.model!r}: give clumps, spheres or both")
+    s = make_settings(args.output, preset=args.preset, rns=rns, models=models, jobs=args.jobs,
+                      overrides=overrides(args.config, args.set), fe_bc=args.fe_bc,
+                      material=args.material, rn_crit=args.rn_crit)
+    print(f"dembc pipeline: preset {s.preset}, models {','.join(s.models)}, "
+          f"R_n {','.join(f'{r:g}' for r in s.rns)} -> {s.out}", flush=True)
+    summary = run_pipeline(s, log=lambda *a: print(*a, flush=True))
+    print(f"open {s.root / 'report.md'}")
+    return 1 if summary.failed else 0

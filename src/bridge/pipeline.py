@@ -1,0 +1,710 @@
+"""The whole chain in one resumable call: DEM sweep -> fit -> FE layers -> report.
+
+``run_pipeline(settings)`` (``dembc pipeline``) drives four stages over one output folder::
+
+    OUT/pipeline.json            the settings (preset, DEM overrides, R_n, models, FE modes)
+    OUT/dem/<model>_rn<R_n>/     one DEM shear test per case (``dembc shear`` run folder)
+    OUT/laws_<model>.json        the laws A, B, C fitted from that model's finished runs
+    OUT/fit_<model>.txt          the fit table (``dembc fit``'s text)
+    OUT/fit_<model>.json         the fit record: runs used, runs left out (stats.json
+                                 contract), outcome; when the fit fails there is no laws
+                                 file, the FE uses the paper's eqs 7-9 and the report says so
+    OUT/fe/<model>_rn<R_n>_<mode>/  the Cosserat layer (``dembc layer``'s folder) per R_n and
+                                 wall mode: fixed for R_n >= R_crit, else kinematic (and/or
+                                 static, ``fe_bc``)
+    OUT/report.md, OUT/report/   the report (``bridge.report``)
+
+Every stage is skipped when its output is up to date, so a rerun after an interruption
+redoes nothing that finished:
+
+* DEM: ``stats.json`` present (it is written last); an unfinished case resumes from its
+  checkpoint (``run_shear(resume=True)``).
+* fit: the record ``fit_<model>.json`` is newer than every ``stats.json`` of the model and
+  was made from exactly those runs.
+* FE: ``result.json`` present and ``pipeline_stamp.json`` records the same inputs (the
+  ``dembc layer`` arguments, the SHA-256 of the laws and material files).
+* report: ``report.md`` newer than every file it reads (``bridge.report.up_to_date``).
+
+The DEM cases run in spawned worker processes (``--jobs`` at a time, cores/jobs numba
+threads each, through ``bridge.commands.sweep.run_case``); a worker ends itself when the
+pipeline process disappears, so a killed pipeline leaves no orphan writing into a case
+folder.  The FE cases run in this process through ``bridge.commands.layer`` (the code
+path of ``dembc layer``), with the layer height, final displacement and normal stress of
+the DEM preset.  A lock on ``OUT/.pipeline.lock`` keeps two pipelines off one folder.
+
+This module imports only the standard library at import time.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import re
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+SCHEMA = "dembc.pipeline"
+SCHEMA_VERSION = 1
+MODELS = ("clumps", "spheres")
+FE_BC = ("kinematic", "static", "both")
+
+#: The issue's R_n sweep (the paper's seven runs, section 4.2 / Table 2).
+PAPER_RN = (2.0, 1.0, 0.75, 0.5, 0.25, 0.1, 0.01)
+
+#: Defaults per DEM preset.  The quick preset's full 7 x 2 sweep takes hours on a 2-core
+#: machine (about 4-8 min per spheres case, about 20 min per clumps case), so its default is
+#: the spheres at four R_n (one fully rough, three in the interface range: enough to fit
+#: A, B, C), about 20-30 min; ``--model clumps,spheres --rn 2,1,0.75,0.5,0.25,0.1,0.01``
+#: runs the full set.
+DEFAULTS = {
+    "paper": {"rn": PAPER_RN, "models": ("clumps", "spheres")},
+    "quick": {"rn": (1.0, 0.5, 0.25, 0.01), "models": ("spheres",)},
+    "tiny": {"rn": (1.0, 0.5, 0.01), "models": ("spheres",)},
+}
+
+#: Seconds between progress lines of running DEM cases.
+PROGRESS_EVERY = 60.0
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What one pipeline call does (validated by :func:`make_settings`)."""
+
+    out: str
+    preset: str = "quick"
+    rns: tuple = DEFAULTS["quick"]["rn"]
+    models: tuple = DEFAULTS["quick"]["models"]
+    jobs: int = 1
+    overrides: dict = field(default_factory=dict)   #: DEM parameters (--set / --config)
+    fe_bc: str = "kinematic"
+    material: str = "auto"                          #: auto | plastic | elastic | FILE
+    rn_crit: float = 0.75
+
+    @property
+    def root(self) -> Path:
+        return Path(self.out)
+
+    @property
+    def dem_root(self) -> Path:
+        return self.root / "dem"
+
+    @property
+    def fe_root(self) -> Path:
+        return self.root / "fe"
+
+
+def make_settings(out, preset="quick", rns=None, models=None, jobs=1, overrides=None,
+                  fe_bc="kinematic", material="auto", rn_crit=0.75) -> Settings:
+    """Validate the options (ValueError with one line) and fill the preset's defaults."""
+    from dem.scenarios.shear_box import PRESETS
+
+    if preset not in PRESETS:
+        raise ValueError(f"--preset {preset!r} is unknown; valid: {', '.join(PRESETS)}")
+    d = DEFAULTS.get(preset, DEFAULTS["quick"])
+    rns = tuple(d["rn"] if rns is None else rns)
+    models = tuple(d["models"] if models is None else models)
+    if not rns:
+        raise ValueError("--rn: no R_n values given")
+    for rn in rns:
+        if not (isinstance(rn, (int, float)) and math.isfinite(rn) and rn >= 0):
+            raise ValueError(f"--rn {rn!r}: R_n must be a finite number >= 0")
+    rns = tuple(dict.fromkeys(float(r) for r in rns))            # unique, in order
+    if not models:
+        raise ValueError("--model: no particle model given (clumps, spheres)")
+    for m in models:
+        if m not in MODELS:
+            raise ValueError(f"--model {m!r}: must be clumps or spheres")
+    models = tuple(dict.fromkeys(models))
+    if not (isinstance(jobs, int) and jobs >= 1):
+        raise ValueError(f"--jobs {jobs}: must be an integer >= 1")
+    if fe_bc not in FE_BC:
+        raise ValueError(f"--fe-bc {fe_bc!r}: valid: {', '.join(FE_BC)}")
+    if not (math.isfinite(rn_crit) and rn_crit > 0):
+        raise ValueError(f"--rn-crit {rn_crit:g}: must be > 0")
+    if material not in ("auto", "plastic", "elastic") and not os.path.isfile(material):
+        raise FileNotFoundError(f"--material {material!r}: not auto, plastic or elastic and "
+                                "no such file")
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise NotADirectoryError(f"-o {out}: exists and is not a folder")
+    return Settings(out=os.fspath(out), preset=preset, rns=rns, models=models, jobs=jobs,
+                    overrides=dict(overrides or {}), fe_bc=fe_bc, material=material,
+                    rn_crit=float(rn_crit))
+
+
+# ---------------------------------------------------------------------------- helpers
+def _read_json(path):
+    with open(path, encoding="utf-8") as fh:
+        return json.load(fh)
+
+
+def _write_json(path, obj) -> None:
+    from .stats import atomic_write_text
+
+    atomic_write_text(path, json.dumps(obj, indent=2, allow_nan=False) + "\n")
+
+
+def _sha256(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 16), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _mtime(path) -> float:
+    return os.stat(path).st_mtime_ns / 1e9
+
+
+def case_name(model: str, rn: float) -> str:
+    """``<model>_rn<R_n>`` (the folder name of ``dembc sweep``)."""
+    from .commands.sweep import case_folder
+
+    return os.path.basename(case_folder("", model, rn))
+
+
+_FE_NAME = re.compile(r"^(clumps|spheres)_rn([0-9.eE+-]+)_(fixed|kinematic|static)$")
+_DEM_NAME = re.compile(r"^(clumps|spheres)_rn([0-9.eE+-]+)$")
+
+
+def parse_dem_name(name: str):
+    """(model, R_n) from a DEM case folder name, or None."""
+    m = _DEM_NAME.match(name)
+    return None if m is None else (m.group(1), float(m.group(2)))
+
+
+def parse_fe_name(name: str):
+    """(model, R_n, mode) from an FE case folder name, or None."""
+    m = _FE_NAME.match(name)
+    return None if m is None else (m.group(1), float(m.group(2)), m.group(3))
+
+
+def _no_threads(ov: dict) -> dict:
+    return {k: v for k, v in ov.items() if k != "threads"}
+
+
+# ---------------------------------------------------------------------------- settings file
+def check_and_record_settings(s: Settings) -> None:
+    """``OUT/pipeline.json``: refuse a different preset or DEM overrides in an existing
+    folder (the case folders would mix settings); rewrite only when something changed."""
+    path = s.root / "pipeline.json"
+    new = {"schema": SCHEMA, "schema_version": SCHEMA_VERSION, "preset": s.preset,
+           "dem_overrides": json.loads(json.dumps(_no_threads(s.overrides))),
+           "rn": list(s.rns), "models": list(s.models), "fe_bc": s.fe_bc,
+           "material": s.material, "rn_crit": s.rn_crit}
+    if path.exists():
+        try:
+            old = _read_json(path)
+        except (OSError, json.JSONDecodeError):
+            old = {}
+        if old.get("preset", s.preset) != s.preset or \
+                old.get("dem_overrides", new["dem_overrides"]) != new["dem_overrides"]:
+            raise ValueError(f"{s.out} holds a pipeline with preset {old.get('preset')!r} and "
+                             f"DEM overrides {old.get('dem_overrides')}; this call asks for preset "
+                             f"{s.preset!r} and {new['dem_overrides']}: use another -o folder")
+        if old == new:
+            return
+    s.root.mkdir(parents=True, exist_ok=True)
+    _write_json(path, new)
+
+
+class _Lock:
+    """An exclusive ``flock`` on OUT/.pipeline.lock (released when the process ends)."""
+
+    def __init__(self, root: Path):
+        self.path = root / ".pipeline.lock"
+        self.fh = None
+
+    def __enter__(self):
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX
+            return self
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.fh = open(self.path, "a")
+        try:
+            fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self.fh.close()
+            self.fh = None
+            raise ValueError(f"another dembc pipeline is running on {self.path.parent}; "
+                             "wait for it or use another -o folder") from None
+        return self
+
+    def __exit__(self, *exc):
+        if self.fh is not None:
+            self.fh.close()
+        return False
+
+
+# ---------------------------------------------------------------------------- stage 1: DEM
+@dataclass
+class StageLog:
+    """Counts and per-case lines of one stage."""
+
+    name: str
+    ran: list = field(default_factory=list)
+    skipped: list = field(default_factory=list)
+    failed: list = field(default_factory=list)     #: (case, one-line error)
+
+    def line(self) -> str:
+        return (f"{self.name}: {len(self.skipped)} skipped, {len(self.ran)} ran, "
+                f"{len(self.failed)} failed")
+
+
+def dem_cases(s: Settings) -> list[tuple[str, float, Path]]:
+    from .commands.sweep import cases
+
+    return [(m, rn, Path(f)) for m, rn, f in cases(s.rns, s.models, s.dem_root)]
+
+
+def check_case_config(folder: Path, cfg) -> None:
+    """An existing case folder must hold the same configuration (the thread count aside)."""
+    p = folder / "config.json"
+    if not p.exists():
+        return
+    try:
+        old = _read_json(p)["config"]
+    except (OSError, KeyError, TypeError, json.JSONDecodeError):
+        return
+    new = json.loads(json.dumps(cfg.to_dict()))
+    diff = sorted(k for k in set(old) | set(new) if k != "threads" and old.get(k) != new.get(k))
+    if diff:
+        raise ValueError(f"{folder} was run with other settings (changed: {', '.join(diff)}); "
+                         "use another -o folder or remove that case folder")
+
+
+def _recorded_threads(folder: Path):
+    try:
+        return int(_read_json(folder / "config.json")["config"]["threads"]) or None
+    except (OSError, KeyError, TypeError, ValueError, json.JSONDecodeError):
+        return None
+
+
+def _dem_worker(parent_pid, model, rn, folder, preset, ov, threads):
+    """Spawned worker: one case via ``sweep.run_case``; exits if the pipeline process dies."""
+    import threading
+
+    def watch():
+        while True:
+            time.sleep(2.0)
+            if os.getppid() != parent_pid:
+                os._exit(3)
+
+    threading.Thread(target=watch, daemon=True).start()
+    from .commands.sweep import run_case
+
+    t0 = time.time()
+    return (*run_case(model, rn, folder, preset, ov, threads), time.time() - t0)
+
+
+def _last_u_x(folder: Path):
+    """u_x [m] of the last complete history row, or None."""
+    p = folder / "history.csv"
+    try:
+        with open(p, "rb") as fh:
+            head = fh.readline().decode().strip().split(",")
+            fh.seek(0, 2)
+            fh.seek(max(0, fh.tell() - 4096))
+            lines = fh.read().decode(errors="replace").splitlines()
+        i = head.index("u_x")
+        for ln in reversed(lines[:-1] if len(lines) > 1 else lines):
+            parts = ln.split(",")
+            if len(parts) == len(head):
+                return float(parts[i])
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def run_dem(s: Settings, log=print, runner=None) -> StageLog:
+    """Run the unfinished DEM cases.  ``runner(model, rn, folder, preset, ov, threads)``
+    (same signature and result as ``sweep.run_case``) runs them in this process, one after
+    the other, instead of the spawned worker pool (used by the tests)."""
+    from dem.scenarios.shear_box import make_config
+
+    st = StageLog("dem")
+    ov = dict(s.overrides)
+    todo = []
+    for m, rn, folder in dem_cases(s):
+        cfg = make_config(s.preset, rn, m, ov)        # validates every case before any runs
+        check_case_config(folder, cfg)
+        if (folder / "stats.json").exists():
+            st.skipped.append(folder.name)
+            log(f"dem  {folder.name}: finished, skipped")
+        else:
+            todo.append((m, rn, folder, cfg))
+    if not todo:
+        return st
+    threads = int(ov.get("threads") or 0) or max(1, (os.cpu_count() or 1) // s.jobs)
+    work = [(m, rn, str(folder), _recorded_threads(folder) or threads)
+            for m, rn, folder, _ in todo]
+    u_max = {str(folder): cfg.u_max for _, _, folder, cfg in todo}
+    def done(folder, stats, err, elapsed):
+        name = Path(folder).name
+        if err:
+            st.failed.append((name, err.splitlines()[0]))
+            log(f"dem  {name}: FAILED: {err.splitlines()[0]} (see {folder}/error.txt)")
+        else:
+            st.ran.append(name)
+            r = stats["results"]
+            log(f"dem  {name}: done in {elapsed:.0f} s: "
+                f"phi_peak = {_f(r.get('phi_peak_deg'), '.1f')} deg, phi_res = "
+                f"{_f(r.get('phi_res_deg'), '.1f')} deg, B = {_f(r.get('B'), '.2f')}, "
+                f"A = {_f(r.get('A'), '.3f')}")
+
+    if runner is not None:
+        for m, rn, folder, thr in work:
+            log(f"dem  {Path(folder).name}: running ({s.preset} preset, {thr} thread(s))")
+            t0 = time.time()
+            done(*runner(m, rn, folder, s.preset, ov, thr), time.time() - t0)
+        return st
+    _run_pool(s, work, ov, u_max, done, log)
+    return st
+
+
+def _run_pool(s, work, ov, u_max, done, log):
+    import concurrent.futures as cf
+    import multiprocessing as mp
+    import signal
+
+    ctx = mp.get_context("spawn")
+    jobs = min(s.jobs, len(work))
+    log(f"dem  {len(work)} case(s) to run, {jobs} at a time "
+        f"({', '.join(Path(w[2]).name for w in work)}); per-case logs in <case>/run.log")
+    pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
+    futs = {}
+    try:
+        for m, rn, folder, thr in work:
+            futs[pool.submit(_dem_worker, os.getpid(), m, rn, folder, s.preset, ov, thr)] = folder
+        pending = set(futs)
+        last = time.time()
+        started = set()
+        while pending:
+            finished, pending = cf.wait(pending, timeout=5.0, return_when=cf.FIRST_COMPLETED)
+            for f in finished:
+                done(*f.result())
+            for f in pending:
+                folder = futs[f]
+                if f.running() and folder not in started:
+                    started.add(folder)
+                    log(f"dem  {Path(folder).name}: running")
+            if time.time() - last >= PROGRESS_EVERY and pending:
+                last = time.time()
+                parts = []
+                for f in pending:
+                    folder = futs[f]
+                    if f.running():
+                        u = _last_u_x(Path(folder))
+                        parts.append(f"{Path(folder).name} u_x = "
+                                     f"{'-' if u is None else f'{u * 1e3:.2f}'}/"
+                                     f"{u_max[folder] * 1e3:.2f} mm")
+                queued = sum(1 for f in pending if not f.running())
+                log("dem  " + "; ".join(parts) + (f"; {queued} queued" if queued else ""))
+    except BaseException:
+        # Ctrl-C reaches the workers too (they checkpoint and stop); a signal sent to this
+        # process alone is passed on after a grace period, and queued cases are dropped.
+        for f in futs:
+            f.cancel()
+        procs = list(getattr(pool, "_processes", {}).values())
+        deadline = time.time() + 3.0
+        while time.time() < deadline and any(p.is_alive() for p in procs):
+            time.sleep(0.1)
+        for p in procs:
+            if p.is_alive():
+                try:
+                    os.kill(p.pid, signal.SIGINT)
+                except OSError:
+                    pass
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _f(v, fmt):
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
+
+
+# ---------------------------------------------------------------------------- stage 2: fit
+def finished_stats(s: Settings, model: str) -> list[Path]:
+    """The ``stats.json`` of every finished case of ``model`` under OUT/dem (any R_n)."""
+    out = []
+    if not s.dem_root.is_dir():
+        return out
+    for d in sorted(s.dem_root.iterdir()):
+        p = d / "stats.json"
+        if not p.is_file():
+            continue
+        try:
+            m = _read_json(p).get("config", {}).get("model")
+        except (OSError, json.JSONDecodeError, AttributeError):
+            m = None
+        if m is None:
+            parsed = parse_dem_name(d.name)
+            m = parsed[0] if parsed else None
+        if m == model:
+            out.append(p)
+    return out
+
+
+def laws_path(s: Settings, model: str) -> Path:
+    return s.root / f"laws_{model}.json"
+
+
+def fit_record_path(s: Settings, model: str) -> Path:
+    return s.root / f"fit_{model}.json"
+
+
+def _fit_up_to_date(s: Settings, model: str, stats: list[Path]) -> dict | None:
+    """The fit record if it was made from exactly ``stats`` after their last change."""
+    rec_p = fit_record_path(s, model)
+    if not rec_p.exists() or not stats:
+        return None
+    try:
+        rec = _read_json(rec_p)
+        if set(rec["stats"]) != {os.path.realpath(p) for p in stats}:
+            return None
+    except (OSError, KeyError, TypeError, json.JSONDecodeError):
+        return None
+    if rec.get("status") == "fitted" and not laws_path(s, model).exists():
+        return None
+    if _mtime(rec_p) < max(_mtime(p) for p in stats):
+        return None
+    return rec
+
+
+def fit_model(s: Settings, model: str, log=print) -> tuple[str, str | None]:
+    """Fit ``laws_<model>.json`` from the model's finished runs; returns (status, error).
+
+    Runs whose stats.json breaks the contract are left out (named in the record).  The
+    record ``fit_<model>.json`` lists the runs, the left-out ones and the outcome; the fit
+    table goes to ``fit_<model>.txt``.  status: "skipped" (up to date), "ran", "failed"
+    (no laws file: the paper's eqs 7-9 are used downstream) or "none" (no finished runs).
+    """
+    from .commands.fit import report as fit_text
+    from .stats import atomic_write_text
+
+    stats = finished_stats(s, model)
+    good, rec_p = laws_path(s, model), fit_record_path(s, model)
+    if not stats:
+        for p in (good, rec_p):
+            if p.exists():
+                p.unlink()
+        log(f"fit  {model}: no finished DEM runs; the FE uses the paper's eqs 7-9")
+        return "none", "no finished DEM runs"
+    rec = _fit_up_to_date(s, model, stats)
+    if rec is not None:
+        if rec.get("status") == "fitted":
+            log(f"fit  {model}: laws_{model}.json up to date ({len(rec.get('used', []))} runs), "
+                "skipped")
+            return "skipped", None
+        log(f"fit  {model}: failed before on the same runs ({rec.get('error')}); the paper's "
+            "eqs 7-9 are used, skipped")
+        return "skipped", rec.get("error")
+    from . import laws as L
+    from .stats import InterfaceStats
+
+    runs, excluded = [], []
+    for p in stats:
+        try:
+            runs.append(InterfaceStats.read(p))
+        except ValueError as exc:                      # StatsError: one line
+            excluded.append({"path": str(p), "error": str(exc).strip().splitlines()[0]})
+    for e in excluded:
+        log(f"fit  {model}: left out: {e['error']}")
+    record = {"schema": "dembc.pipeline_fit", "schema_version": 1, "model": model,
+              "stats": sorted(os.path.realpath(p) for p in stats),
+              "used": [r.path for r in runs], "excluded": excluded}
+    try:
+        if not runs:
+            raise ValueError("no run satisfies the stats.json contract")
+        laws = L.fit_laws(runs, s.rn_crit)
+        points = L.points_from_stats(runs, s.rn_crit)
+        text = fit_text(laws, points, f"{len(runs)} run(s), model {model}",
+                        [Path(r.path).parent.name for r in runs])
+    except ValueError as exc:                          # LawsError
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        if good.exists():
+            good.unlink()
+        _write_json(rec_p, {**record, "status": "failed", "error": msg, "laws": None,
+                            "fallback": "paper eqs 7-9 (A = 0.5 Rn, B = 1 - Rn, C = 1/Rn)"})
+        log(f"fit  {model}: FAILED: {msg}; the FE uses the paper's eqs 7-9")
+        return "failed", msg
+    if excluded:
+        text += "\n\nleft out (stats.json contract):\n" + "\n".join(
+            f"  {e['path']}: {e['error']}" for e in excluded)
+    atomic_write_text(s.root / f"fit_{model}.txt", text + "\n")
+    laws.write(good)
+    _write_json(rec_p, {**record, "status": "fitted", "error": None, "laws": good.name})
+    log(f"fit  {model}: {len(runs)} runs -> laws_{model}.json ({laws.A.expression}, "
+        f"{laws.B.expression}, {laws.C.expression})")
+    return "ran", None
+
+
+# ---------------------------------------------------------------------------- stage 3: FE
+@dataclass(frozen=True)
+class FECase:
+    model: str
+    rn: float
+    mode: str            #: fixed | kinematic | static (the mode applied)
+    folder: Path
+    laws: Path | None    #: None: the paper's eqs 7-9
+    material: str
+    argv: tuple          #: the ``dembc layer`` arguments (without -o)
+
+
+def fe_material(s: Settings, model: str) -> str:
+    """``auto``: OUT/material_<model>.toml, else OUT/material.toml (a ``dembc calibrate``
+    result from triaxial runs), else the default sand set S0 ("plastic")."""
+    if s.material != "auto":
+        return s.material
+    for p in (s.root / f"material_{model}.toml", s.root / "material.toml"):
+        if p.is_file():
+            return str(p)
+    return "plastic"
+
+
+def fe_cases(s: Settings) -> list[FECase]:
+    """The FE cases of every model and R_n with the laws that are there now."""
+    from dem.scenarios.shear_box import make_config
+
+    from .laws import Laws
+
+    out = []
+    for model in s.models:
+        lp = laws_path(s, model)
+        laws = Laws.read(lp) if lp.exists() else Laws.paper()
+        mat = fe_material(s, model)
+        for rn in s.rns:
+            cfg = make_config(s.preset, rn, model, s.overrides)
+            if laws.evaluate(rn)["regime"] == "fully_rough":
+                modes = ["fixed"]
+            else:
+                modes = ["kinematic", "static"] if s.fe_bc == "both" else [s.fe_bc]
+            for mode in modes:
+                folder = s.fe_root / f"{case_name(model, rn)}_{mode}"
+                argv = ["--rn", repr(float(rn)), "--bc", mode, "--material", mat,
+                        "--height", repr(float(cfg.height)), "--u-max", repr(float(cfg.profile_u)),
+                        "--sigma-n", repr(float(cfg.sigma_n)), "--quiet"]
+                if lp.exists():
+                    argv += ["--laws", str(lp)]
+                out.append(FECase(model, float(rn), mode, folder, lp if lp.exists() else None,
+                                  mat, tuple(argv)))
+    return out
+
+
+def fe_stamp(case: FECase) -> dict:
+    mat = case.material
+    return {"argv": list(case.argv),
+            "laws_sha256": _sha256(case.laws) if case.laws is not None else "paper eqs 7-9",
+            "material_sha256": _sha256(mat) if os.path.isfile(mat) else mat}
+
+
+def _fe_up_to_date(case: FECase) -> bool:
+    try:
+        return ((case.folder / "result.json").is_file() and
+                _read_json(case.folder / "pipeline_stamp.json") == fe_stamp(case))
+    except (OSError, json.JSONDecodeError):
+        return False
+
+
+def run_fe_case(case: FECase) -> tuple[str, str | None]:
+    """``dembc layer`` in this process, its output in <folder>/layer.log.
+    Returns (status, error): status "converged", "not_converged" or "failed"."""
+    import argparse
+    import contextlib
+    import traceback
+
+    from .commands import layer as layer_cmd
+
+    p = argparse.ArgumentParser(prog="dembc layer")
+    layer_cmd.add_arguments(p)
+    args = p.parse_args([*case.argv, "-o", str(case.folder)])
+    case.folder.mkdir(parents=True, exist_ok=True)
+    err_file = case.folder / "error.txt"
+    stamp = case.folder / "pipeline_stamp.json"
+    if stamp.exists():
+        stamp.unlink()
+    with open(case.folder / "layer.log", "w") as logf, contextlib.redirect_stdout(logf), \
+            contextlib.redirect_stderr(logf):
+        try:
+            rc = layer_cmd.run(args)
+        except (ValueError, OSError) as exc:
+            msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            err_file.write_text(traceback.format_exc())
+            return "failed", msg
+    if err_file.exists():
+        err_file.unlink()
+    _write_json(stamp, fe_stamp(case))
+    return ("converged" if rc == 0 else "not_converged"), None
+
+
+def run_fe(s: Settings, log=print) -> StageLog:
+    st = StageLog("fe")
+    for case in fe_cases(s):
+        name = case.folder.name
+        if _fe_up_to_date(case):
+            st.skipped.append(name)
+            log(f"fe   {name}: result.json up to date, skipped")
+            continue
+        t0 = time.time()
+        status, err = run_fe_case(case)
+        if status == "failed":
+            st.failed.append((name, err))
+            log(f"fe   {name}: FAILED: {err} (see {case.folder}/error.txt)")
+            continue
+        st.ran.append(name)
+        res = _read_json(case.folder / "result.json")
+        src = "fitted laws" if case.laws is not None else "paper eqs 7-9"
+        log(f"fe   {name}: {status} in {time.time() - t0:.1f} s ({src}): phi_w peak "
+            f"{_f(res.get('phi_w_peak_deg'), '.1f')} deg, end {_f(res.get('phi_w_res_deg'), '.1f')}"
+            f" deg, t_s = {_f(res.get('t_s_d50'), '.1f')} d50")
+    return st
+
+
+# ---------------------------------------------------------------------------- driver
+@dataclass
+class Summary:
+    stages: list
+    report: str                     #: "ran" | "skipped"
+    fit: dict                       #: model -> (status, error)
+    wall_s: float
+
+    @property
+    def failed(self) -> int:
+        """Failed DEM and FE cases plus models whose fit failed (paper's laws used)."""
+        return sum(len(st.failed) for st in self.stages) + \
+            sum(1 for st, err in self.fit.values() if err is not None and st != "none")
+
+
+def run_pipeline(s: Settings, log=print, dem_runner=None) -> Summary:
+    """Run (or skip) every stage; see the module docstring."""
+    from . import report
+
+    t0 = time.time()
+    s.root.mkdir(parents=True, exist_ok=True)
+    with _Lock(s.root):
+        check_and_record_settings(s)
+        dem = run_dem(s, log, dem_runner)
+        fit = {m: fit_model(s, m, log) for m in s.models}
+        fe = run_fe(s, log)
+        if report.up_to_date(s.root):
+            log(f"report {s.root / 'report.md'}: up to date, skipped")
+            rep = "skipped"
+        else:
+            path = report.write_report(s.root)
+            log(f"report {path}: written")
+            rep = "ran"
+    summ = Summary([dem, fe], rep, fit, time.time() - t0)
+    nfit = {k: sum(1 for st, _ in fit.values() if st == k) for k in ("skipped", "ran", "failed")}
+    log(f"pipeline: {dem.line()}; fit: {nfit['skipped']} skipped, {nfit['ran']} ran, "
+        f"{nfit['failed']} failed; {fe.line()}; report {rep} ({summ.wall_s:.1f} s)")
+    return summ
+
+
+if __name__ == "__main__":  # pragma: no cover
+    from bridge.cli import main
+
+    sys.exit(main(["pipeline", *sys.argv[1:]]))
