@@ -289,7 +289,7 @@ def _dem_worker(parent_pid, model, rn, folder, preset, ov, threads):
 
     def watch():
         while True:
-            time.sleep(2.0)
+            time.sleep(1.0)
             if os.getppid() != parent_pid:
                 os._exit(3)
 

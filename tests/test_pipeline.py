@@ -1,0 +1,255 @@
+"""`dembc pipeline`: stages, skipping, resuming, the laws handed to the FE, bad input.
+
+Most tests write synthetic DEM run folders (test_report.write_dem_case) so that the DEM
+stage is skipped; the FE layers are real (the tiny preset's 4 mm layer sheared 0.6 mm:
+about a second each).  One test runs two real tiny DEM cases in the worker pool, kills the
+pipeline in the middle and reruns it.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from bridge.cli import main
+from bridge.laws import Laws
+from bridge.pipeline import (DEFAULTS, PAPER_RN, check_and_record_settings, make_settings,
+                             run_pipeline)
+from test_report import write_dem_case
+
+#: synthetic cases shaped like the tiny preset (box, displacement, residual window)
+TINY = dict(preset_box=(4e-3, 3e-3, 4e-3), u_max=6e-4, residual=(4e-4, 6e-4))
+
+
+def never(*a):
+    raise AssertionError(f"the DEM stage should have been skipped, it ran {a[:2]}")
+
+
+def synthetic(tmp_path, rns=(1.0, 0.5, 0.25), model="spheres"):
+    out = tmp_path / "out"
+    for rn in rns:
+        write_dem_case(out / "dem", model, rn, **TINY)
+    s = make_settings(out, preset="tiny", rns=rns, models=(model,), overrides={"threads": 1})
+    return out, s
+
+
+def mtimes(root: Path) -> dict:
+    return {str(p): p.stat().st_mtime_ns for p in root.rglob("*") if p.is_file()}
+
+
+def test_defaults_per_preset_and_the_paper_sweep():
+    assert PAPER_RN == (2.0, 1.0, 0.75, 0.5, 0.25, 0.1, 0.01)
+    from bridge import reference
+
+    assert PAPER_RN == reference.RN
+    assert DEFAULTS["paper"] == {"rn": PAPER_RN, "models": ("clumps", "spheres")}
+    q = make_settings("unused", preset="quick")
+    assert q.models == ("spheres",) and q.rns == (1.0, 0.5, 0.25, 0.01)
+    assert sum(r < 0.75 for r in q.rns) >= 3          # enough interface runs to fit A, B, C
+    p = make_settings("unused", preset="paper")
+    assert p.models == ("clumps", "spheres") and p.rns == PAPER_RN
+
+
+def test_fit_fe_report_from_run_folders_then_a_rerun_touches_nothing(tmp_path):
+    out, s = synthetic(tmp_path)
+    log = []
+    summ = run_pipeline(s, log=log.append, dem_runner=never)
+    assert summ.failed == 0 and summ.report == "ran"
+    # the laws: synthetic A = 0.9 Rn, B = 1 - 1.3 Rn at R_n = 0.5, 0.25 (interface runs)
+    laws = Laws.read(out / "laws_spheres.json")
+    assert laws.A.params["a"] == pytest.approx(0.9, rel=1e-9)
+    assert laws.B.params["b"] == pytest.approx(1.3, rel=1e-9)
+    assert laws.C.params["c"] == pytest.approx(0.8, rel=1e-9)
+    assert json.loads((out / "fit_spheres.json").read_text())["status"] == "fitted"
+    # the FE got those laws (kinematic below R_crit, fixed above) and the tiny preset's layer
+    k = json.loads((out / "fe" / "spheres_rn0.5_kinematic" / "result.json").read_text())
+    assert k["wall_mode"] == "kinematic" and k["status"] == "converged"
+    assert k["A"] == pytest.approx(0.45, rel=1e-9) and k["B"] == pytest.approx(0.35, rel=1e-9)
+    assert k["implied"]["B"] == pytest.approx(0.35, rel=1e-9)          # u_w = B U applied
+    assert k["implied"]["A"] == pytest.approx(0.45, rel=1e-9)          # omega_w = A u_w/d50
+    assert k["parameters"]["H"] == 4e-3 and k["parameters"]["U_max"] == 6e-4
+    assert k["laws"]["source"] == os.path.abspath(out / "laws_spheres.json")
+    f = json.loads((out / "fe" / "spheres_rn1_fixed" / "result.json").read_text())
+    assert f["wall_mode"] == "fixed" and f["implied"]["u_w"] == 0.0
+    assert not (out / "fe" / "spheres_rn1_kinematic").exists()
+    md = (out / "report.md").read_text()
+    assert "Laws spheres: fitted from 3 run(s)" in md and "fig14_profiles.png" in md
+    # a rerun skips everything and changes no file
+    before = mtimes(out)
+    log2 = []
+    summ2 = run_pipeline(s, log=log2.append, dem_runner=never)
+    assert mtimes(out) == before
+    assert summ2.report == "skipped" and summ2.fit == {"spheres": ("skipped", None)}
+    assert [len(st.skipped) for st in summ2.stages] == [3, 3]
+    assert [len(st.ran) for st in summ2.stages] == [0, 0]
+
+
+def test_interrupted_dem_stage_resumes_without_redoing_finished_cases(tmp_path):
+    out = tmp_path / "out"
+    s = make_settings(out, preset="tiny", rns=(1.0, 0.5, 0.25), models=("spheres",))
+    calls = []
+
+    def runner(model, rn, folder, preset, ov, threads, interrupt_at=2):
+        calls.append(rn)
+        if len(calls) == interrupt_at:
+            raise KeyboardInterrupt
+        write_dem_case(Path(folder).parent, model, rn, **TINY)
+        return folder, json.loads((Path(folder) / "stats.json").read_text()), None
+
+    with pytest.raises(KeyboardInterrupt):
+        run_pipeline(s, log=lambda *a: None, dem_runner=runner)
+    first = out / "dem" / "spheres_rn1" / "stats.json"
+    t_first = first.stat().st_mtime_ns
+    assert calls == [1.0, 0.5] and not (out / "laws_spheres.json").exists()
+    calls.clear()
+    summ = run_pipeline(s, log=lambda *a: None,
+                        dem_runner=lambda *a: runner(*a, interrupt_at=-1))
+    assert calls == [0.5, 0.25]                       # the finished case was not redone
+    assert first.stat().st_mtime_ns == t_first
+    assert summ.stages[0].skipped == ["spheres_rn1"] and summ.failed == 0
+    assert (out / "report.md").exists()
+
+
+def test_failed_fit_falls_back_to_the_paper_laws_and_says_so(tmp_path):
+    out, s = synthetic(tmp_path, rns=(1.0, 0.5))      # one run below R_crit: cannot fit
+    summ = run_pipeline(s, log=lambda *a: None, dem_runner=never)
+    assert summ.failed == 1 and summ.fit["spheres"][0] == "failed"
+    rec = json.loads((out / "fit_spheres.json").read_text())
+    assert rec["status"] == "failed" and "need at least 2 runs" in rec["error"]
+    assert not (out / "laws_spheres.json").exists()
+    k = json.loads((out / "fe" / "spheres_rn0.5_kinematic" / "result.json").read_text())
+    assert k["laws"]["source"].startswith("paper eqs 7-9")
+    assert k["A"] == pytest.approx(0.25) and k["B"] == pytest.approx(0.5)   # eqs 7, 8
+    md = (out / "report.md").read_text()
+    assert "Laws spheres: **the paper's eqs 7–9 are used** (need at least 2 runs" in md
+    # the same failure is not retried on a rerun
+    before = mtimes(out)
+    summ2 = run_pipeline(s, log=lambda *a: None, dem_runner=never)
+    assert mtimes(out) == before and summ2.fit["spheres"][0] == "skipped"
+
+
+def test_run_breaking_the_stats_contract_is_left_out_of_the_fit(tmp_path):
+    out, s = synthetic(tmp_path, rns=(1.0, 0.5, 0.25, 0.1))
+    p = out / "dem" / "spheres_rn0.25" / "stats.json"
+    d = json.loads(p.read_text())
+    d["results"]["t_s_d50"] = None                    # what the DEM writes when t_s is undefined
+    p.write_text(json.dumps(d))
+    run_pipeline(s, log=lambda *a: None, dem_runner=never)
+    rec = json.loads((out / "fit_spheres.json").read_text())
+    assert rec["status"] == "fitted" and len(rec["used"]) == 3
+    assert [e["path"] for e in rec["excluded"]] == [str(p)]
+    assert "t_s_d50" in rec["excluded"][0]["error"]
+    assert Laws.read(out / "laws_spheres.json").A.params["a"] == pytest.approx(0.9, rel=1e-9)
+    assert "Left out of the spheres fit" in (out / "report.md").read_text()
+
+
+def test_changed_run_refits_and_reruns_the_fe(tmp_path):
+    out, s = synthetic(tmp_path)
+    run_pipeline(s, log=lambda *a: None, dem_runner=never)
+    fe = out / "fe" / "spheres_rn0.5_kinematic" / "result.json"
+    t_fe, t_md = fe.stat().st_mtime_ns, (out / "report.md").stat().st_mtime_ns
+    p = out / "dem" / "spheres_rn0.5" / "stats.json"
+    d = json.loads(p.read_text())
+    d["results"]["A"] = 0.9                          # A = 1.8 Rn at R_n = 0.5 now
+    d["results"]["omega"] = 0.9 * d["results"]["slip_u"] / d["config"]["d50"]
+    time.sleep(0.01)
+    p.write_text(json.dumps(d))
+    summ = run_pipeline(s, log=lambda *a: None, dem_runner=never)
+    assert summ.fit["spheres"][0] == "ran"
+    a = (0.5 * 0.9 + 0.25 * 0.225) / (0.5 ** 2 + 0.25 ** 2)           # sum Rn A / sum Rn^2
+    assert Laws.read(out / "laws_spheres.json").A.params["a"] == pytest.approx(a, rel=1e-9)
+    k = json.loads(fe.read_text())
+    assert fe.stat().st_mtime_ns > t_fe and k["A"] == pytest.approx(a * 0.5, rel=1e-9)
+    assert (out / "report.md").stat().st_mtime_ns > t_md
+
+
+def test_other_preset_or_dem_settings_in_the_same_folder_are_refused(tmp_path, capsys):
+    out, s = synthetic(tmp_path)
+    check_and_record_settings(s)
+    with pytest.raises(ValueError, match="holds a pipeline with preset 'tiny'"):
+        check_and_record_settings(make_settings(out, preset="quick"))
+    with pytest.raises(ValueError, match="use another -o folder"):
+        check_and_record_settings(make_settings(out, preset="tiny", overrides={"u_max": 1e-3}))
+    # the thread count, R_n list, models and FE modes may change
+    check_and_record_settings(make_settings(out, preset="tiny", rns=(0.5,), fe_bc="both"))
+    assert main(["pipeline", "--preset", "quick", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dembc pipeline: error:") and "preset 'tiny'" in err[0]
+
+
+def test_case_folder_with_other_settings_is_refused(tmp_path):
+    from dem.scenarios.shear_box import make_config
+
+    out = tmp_path / "out"
+    s = make_settings(out, preset="tiny", rns=(1.0,), models=("spheres",))
+    cfg = make_config("tiny", 1.0, "spheres", {"u_max": 5e-4, "residual": [3e-4, 5e-4]}).to_dict()
+    case = out / "dem" / "spheres_rn1"
+    case.mkdir(parents=True)
+    (case / "config.json").write_text(json.dumps({"config": cfg}))
+    with pytest.raises(ValueError, match=r"spheres_rn1 was run with other settings \(changed: "
+                                         r"residual, u_max\)"):
+        run_pipeline(s, log=lambda *a: None, dem_runner=never)
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--preset", "nope"], "--preset 'nope' is unknown"),
+    (["--rn", "-1"], "R_n must be a finite number >= 0"),
+    (["--rn", "a,b"], "expected comma-separated numbers"),
+    (["--model", "grains"], "--model 'grains': must be clumps or spheres"),
+    (["--jobs", "0"], "--jobs 0: must be an integer >= 1"),
+    (["--material", "no_such.toml"], "no such file"),
+    (["--set", "u_max"], "expected KEY=VALUE"),
+])
+def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys, args, words):
+    out = tmp_path / "out"
+    assert main(["pipeline", *args, "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
+    assert not out.exists()
+
+
+def test_output_that_is_a_file_is_refused(tmp_path, capsys):
+    f = tmp_path / "out"
+    f.write_text("x")
+    assert main(["pipeline", "--preset", "tiny", "-o", str(f)]) == 2
+    assert "exists and is not a folder" in capsys.readouterr().err
+
+
+def test_real_tiny_pipeline_killed_midway_and_rerun(tmp_path):
+    """Two real tiny DEM cases in the worker pool; SIGKILL after the first finished; the rerun
+    skips it (its stats.json untouched) and completes the rest."""
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "bridge.cli", "pipeline", "--preset", "tiny", "--rn", "0.01,1",
+           "--set", "threads=1", "-o", str(out)]
+    first = out / "dem" / "spheres_rn0.01" / "stats.json"
+    second = out / "dem" / "spheres_rn1"
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        t0 = time.time()
+        while not first.exists() and time.time() - t0 < 300 and p.poll() is None:
+            time.sleep(0.05)
+        assert first.exists(), "the first tiny case did not finish"
+        killed = p.poll() is None
+        p.send_signal(signal.SIGKILL)
+    finally:
+        p.wait(timeout=30)
+    t_first = first.stat().st_mtime_ns
+    if killed:
+        time.sleep(2.5)                                       # the orphan worker ends itself
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert r.returncode in (0, 1), r.stdout + r.stderr        # 1: the 2-run fit cannot fit
+    assert "dem  spheres_rn0.01: finished, skipped" in r.stdout
+    assert first.stat().st_mtime_ns == t_first
+    assert (second / "stats.json").exists() and (out / "report.md").exists()
+    assert (out / "fe" / "spheres_rn1_fixed" / "result.json").exists()
+    # and the third call does nothing
+    before = mtimes(out)
+    r3 = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert r3.returncode == r.returncode and mtimes(out) == before
+    assert "report" in r3.stdout and "up to date, skipped" in r3.stdout
