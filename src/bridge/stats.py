@@ -9,7 +9,7 @@ them.  Layout (schema ``dembc.interface_stats``, version 1)::
      "results": {"phi_peak_deg", "u_peak" [m], "phi_res_deg", "eps_v_res",
                  "coordination_max", "coordination_res", "u_x" [m], "slip_u" [m], "B",
                  "omega" [rad], "A" (or null), "n_prime" [N], "t_prime" [N],
-                 "m_prime" [N m], "C" (or null), "t_s_d50", "inertial_number_max",
+                 "m_prime" [N m], "C" (or null), "t_s_d50" (or null), "inertial_number_max",
                  optional "<name>_err" standard errors, ...extra keys},
      "run": {"wall_clock_s", "steps", "spheres", "grains"},
      "files": {"history": "history.csv", "profiles": "profiles.csv"}}
@@ -77,7 +77,7 @@ class StatsResults:
     t_prime: float              #: horizontal wall force, positive resisting shear [N]
     m_prime: float              #: wall moment about the grain centres [N m], clockwise +
     C: float | None             #: t'*d50/m'; None when m' == 0
-    t_s_d50: float              #: shear-zone thickness / d50
+    t_s_d50: float | None       #: shear-zone thickness / d50; None when undefined
     inertial_number_max: float
     errors: Mapping[str, float | None] = field(default_factory=dict)  #: name -> std. error
     extra: Mapping[str, Any] = field(default_factory=dict)
@@ -212,11 +212,11 @@ _RESULT_NUM = (
     ("t_prime", -math.inf, math.inf, False, "N"),
     ("m_prime", -math.inf, math.inf, False, "N m"),
     ("C", -math.inf, math.inf, False, "dimensionless, or null when m_prime = 0"),
-    ("t_s_d50", 0.0, math.inf, False, "multiples of d50, >= 0"),
+    ("t_s_d50", 0.0, math.inf, False, "multiples of d50, >= 0, or null when undefined"),
     ("inertial_number_max", 0.0, 1.0, False, "dimensionless, 0..1"),
 )
 _RESULT_FIELDS = tuple(k for k, *_ in _RESULT_NUM)
-_NULLABLE = {"A", "C"}
+_NULLABLE = {"A", "C", "t_s_d50"}   # t_s: null when omega never falls to 5 % of its maximum
 
 
 def _fail(source: str, where: str, why: str) -> StatsError:
