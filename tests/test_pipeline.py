@@ -138,15 +138,20 @@ def test_run_breaking_the_stats_contract_is_left_out_of_the_fit(tmp_path):
     out, s = synthetic(tmp_path, rns=(1.0, 0.5, 0.25, 0.1))
     p = out / "dem" / "spheres_rn0.25" / "stats.json"
     d = json.loads(p.read_text())
-    d["results"]["t_s_d50"] = None                    # what the DEM writes when t_s is undefined
+    d["results"]["eps_v_res"] = 3.0                   # a percentage where a fraction belongs
     p.write_text(json.dumps(d))
+    q = out / "dem" / "spheres_rn0.1" / "stats.json"
+    d = json.loads(q.read_text())
+    d["results"]["t_s_d50"] = None                    # undefined t_s (the DEM writes null): kept
+    q.write_text(json.dumps(d))
     run_pipeline(s, log=lambda *a: None, dem_runner=never)
     rec = json.loads((out / "fit_spheres.json").read_text())
-    assert rec["status"] == "fitted" and len(rec["used"]) == 3
+    assert rec["status"] == "fitted" and len(rec["used"]) == 3 and str(q) in rec["used"]
     assert [e["path"] for e in rec["excluded"]] == [str(p)]
-    assert "t_s_d50" in rec["excluded"][0]["error"]
+    assert "results.eps_v_res" in rec["excluded"][0]["error"]
     assert Laws.read(out / "laws_spheres.json").A.params["a"] == pytest.approx(0.9, rel=1e-9)
-    assert "Left out of the spheres fit" in (out / "report.md").read_text()
+    md = (out / "report.md").read_text()
+    assert "Left out of the spheres fit" in md and "results.eps_v_res" in md
 
 
 def test_changed_run_refits_and_reruns_the_fe(tmp_path):
