@@ -821,11 +821,18 @@ def _finish(run: ShearRun, folder, wall_s: float) -> dict:
     t_ = float(np.mean([x["t"] for x in samples])) if samples else float("nan")
     m_ = float(np.mean([x["m"] for x in samples])) if samples else float("nan")
     C = (t_ * cfg.d50 / m_) if samples and m_ != 0 else None
-    sig = np.mean([np.asarray(x["sigma"]) for x in samples], axis=0) if samples else None
+    # the top moves, so samples may have different numbers of (fixed-height) cells: keep
+    # the cells common to all of them
+    n_cells = min((len(x["sigma"]) for x in samples), default=0)
+    sig = (np.mean([np.asarray(x["sigma"])[:n_cells] for x in samples], axis=0)
+           if samples else None)
     z = np.asarray(p["z"])
     cols = {"h": z, "h_d50": z / cfg.d50, "u_x": p["u"], "omega": p["omega"],
             "omega_d50_over_u": p["omega_d50_over_u"], "void_ratio": p["void_ratio"],
             "count": p["count"]}
+    if sig is not None and len(sig) != len(z):      # cells above the common ones: nan
+        sig = (sig[:len(z)] if len(sig) > len(z) else
+               np.concatenate([sig, np.full((len(z) - len(sig),) + sig.shape[1:], np.nan)]))
     if sig is not None and len(sig) == len(z):
         comp = measure.paper_stress_components(sig)
         cols.update({k: comp[k] for k in ("sigma11", "sigma22", "sigma12", "sigma21")})
