@@ -308,3 +308,23 @@ def test_no_minus_zero_in_differences():
     assert fmt(-0.04, "{:+.1f}") == "+0.0" and fmt(-0.04, "{:.1f}") == "0.0"
     assert fmt(-0.4, "{:+.1f}") == "-0.4" and fmt(None) == "–" and fmt(float("nan")) == "–"
     assert fmt(-2e-5, "{:+.3g}") == "-2e-05"
+
+
+def test_without_matplotlib_the_tables_are_still_written(tmp_path, monkeypatch):
+    import builtins
+
+    real = builtins.__import__
+
+    def no_mpl(name, *a, **k):
+        if name == "matplotlib" or name.startswith("matplotlib."):
+            raise ImportError("no matplotlib")
+        return real(name, *a, **k)
+
+    out = make_out(tmp_path, models=("spheres",), rns=(0.5,), fe=False)
+    monkeypatch.setattr(builtins, "__import__", no_mpl)
+    write_report(out)
+    md = (out / "report.md").read_text()
+    assert "No figures: matplotlib is not installed" in md
+    res = stats_of(out, "spheres", 0.5)
+    assert md_rows(md_section(md, "2. "), "spheres")[3][2] == f"{res['phi_peak_deg']:.1f}"
+    assert not list((out / "report").glob("*.png"))

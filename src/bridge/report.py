@@ -1003,7 +1003,12 @@ def write_report(out) -> Path:
     data = collect(out)
     folder = data.out / FIG_DIR
     figs = {}
-    for key, fn in FIGURES:
+    try:
+        import matplotlib  # noqa: F401
+        have_mpl = True
+    except ImportError:
+        have_mpl = False
+    for key, fn in FIGURES if have_mpl else ():
         p = fn(data, folder)
         if p:
             figs[key] = p
@@ -1021,7 +1026,11 @@ def write_report(out) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     atomic_write_text(folder / DATA, json.dumps(_clean(blob), indent=1, allow_nan=False) + "\n")
     path = data.out / REPORT
-    atomic_write_text(path, render(data, figs, tables))
+    text = render(data, figs, tables)
+    if not have_mpl:
+        text = text.replace("## What is here", "**No figures: matplotlib is not installed "
+                            "(`pip install -e \".[plot]\"`).**\n\n## What is here", 1)
+    atomic_write_text(path, text)
     return path
 
 
