@@ -55,9 +55,9 @@ FE_BC = ("kinematic", "static", "both")
 PAPER_RN = (2.0, 1.0, 0.75, 0.5, 0.25, 0.1, 0.01)
 
 #: Defaults per DEM preset.  The quick preset's full 7 x 2 sweep takes hours on a 2-core
-#: machine (about 4-8 min per spheres case, about 20 min per clumps case), so its default is
+#: machine (about 5-7 min per spheres case, about 20 min per clumps case), so its default is
 #: the spheres at four R_n (one fully rough, three in the interface range: enough to fit
-#: A, B, C), about 20-30 min; ``--model clumps,spheres --rn 2,1,0.75,0.5,0.25,0.1,0.01``
+#: A, B, C), about 25 min; ``--model clumps,spheres --rn 2,1,0.75,0.5,0.25,0.1,0.01``
 #: runs the full set.
 DEFAULTS = {
     "paper": {"rn": PAPER_RN, "models": ("clumps", "spheres")},

@@ -1,6 +1,6 @@
 """The whole chain, resumable: DEM shear sweep -> fit A, B, C -> FE layers -> report.md.
 
-    dembc pipeline --preset quick -o out/                        # about 20-30 min, 2 cores
+    dembc pipeline --preset quick -o out/                        # about 25 min, 2 cores
     dembc pipeline --preset quick --model clumps,spheres --rn 2,1,0.75,0.5,0.25,0.1,0.01 -o out/
     dembc pipeline --preset paper -o paper/ --jobs 2             # the paper's box (days)
 
@@ -10,14 +10,14 @@ interruption and it carries on where it stopped):
   1. DEM   OUT/dem/<model>_rn<R_n>/   one shear test per case (like dembc sweep);
                                      unfinished cases resume from their checkpoint
   2. fit   OUT/laws_<model>.json      from that model's finished runs (like dembc fit);
-                                     if the fit fails the error goes to
-                                     OUT/laws_<model>.error.json and the FE uses eqs 7-9
+                                     OUT/fit_<model>.json records the runs and the outcome;
+                                     if the fit fails the FE uses eqs 7-9 (the report says so)
   3. FE    OUT/fe/<model>_rn<R_n>_<mode>/   dembc layer with those laws: fixed for
                                      R_n >= R_crit, else --fe-bc (kinematic, static or both);
                                      height, final displacement and sigma_n of the DEM preset
   4. report OUT/report.md + OUT/report/*.png   (dembc report OUT)
 
-Defaults per preset: quick = spheres at R_n 1, 0.5, 0.25, 0.01 (about 4-8 min per spheres
+Defaults per preset: quick = spheres at R_n 1, 0.5, 0.25, 0.01 (about 5-7 min per spheres
 case on a 2-core machine; clumps take about 20 min per case, so the full 7 x 2 quick sweep
 takes about 3-4 hours); paper = clumps and spheres at the seven R_n of the paper
 (2, 1, 0.75, 0.5, 0.25, 0.1, 0.01; the paper's 100 x 5 x 20 mm box: days); tiny = spheres at
@@ -30,7 +30,7 @@ every stage succeeded, 1 when a case or a fit failed (the rest is done and repor
 """
 from __future__ import annotations
 
-HELP = "DEM sweep -> fit -> FE layers -> report, resumable (quick: ~20-30 min on 2 cores)"
+HELP = "DEM sweep -> fit -> FE layers -> report, resumable (quick: ~25 min on 2 cores)"
 
 
 def add_arguments(p):
