@@ -64,6 +64,44 @@ def rotate_history(hx, hy, hz, npx, npy, npz, nx, ny, nz, spin, reproject):
     return hx, hy, hz
 
 
+@njit(**JIT, inline="always")
+def shear_update(sx, sy, sz, vrx, vry, vrz, nx, ny, nz, ks, dt, lim):
+    """Paper eqs 2 and 4: F_s <- F_s - K_s dt v_t (v_t the tangential part of the relative
+    velocity of body 2), then the Coulomb cap |F_s| <= lim (radial return)."""
+    vn = vrx * nx + vry * ny + vrz * nz
+    sx -= ks * dt * (vrx - vn * nx)
+    sy -= ks * dt * (vry - vn * ny)
+    sz -= ks * dt * (vrz - vn * nz)
+    s2 = sx * sx + sy * sy + sz * sz
+    if s2 > lim * lim:
+        sc = lim / math.sqrt(s2)
+        sx *= sc
+        sy *= sc
+        sz *= sc
+    return sx, sy, sz
+
+
+@njit(**JIT, inline="always")
+def rolling_update(mx, my, mz, dtx, dty, dtz, nx, ny, nz, b1, b2, ks, R1, R2, e1, e2, fn):
+    """YADE CohFrictMat moment law (incremental): M <- M - K_r dtheta_b with
+    K_r = beta K_s R1 R2 (beta the harmonic mean of the materials' values) and the cap
+    |M| <= min(eta1 R1, eta2 R2) F_n (no cap when negative)."""
+    dn = dtx * nx + dty * ny + dtz * nz
+    beta = 2.0 * b1 * b2 / (b1 + b2) if b1 > 0.0 and b2 > 0.0 else 0.0
+    kr = beta * ks * R1 * R2
+    mx -= kr * (dtx - dn * nx)
+    my -= kr * (dty - dn * ny)
+    mz -= kr * (dtz - dn * nz)
+    mlim = min(e1 * R1, e2 * R2) * fn
+    m2 = mx * mx + my * my + mz * mz
+    if mlim >= 0.0 and m2 > mlim * mlim:
+        sc = mlim / math.sqrt(m2)
+        mx *= sc
+        my *= sc
+        mz *= sc
+    return mx, my, mz
+
+
 @njit(**JIT_PAR)
 def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
                 x, mv, mw, rad, mmat,
@@ -167,18 +205,9 @@ def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
                 vrx = alpha * (vjx - vix) - cx
                 vry = alpha * (vjy - viy) - cy
                 vrz = alpha * (vjz - viz) - cz
-                vn = vrx * nx + vry * ny + vrz * nz
-                sx -= ks * dt * (vrx - vn * nx)
-                sy -= ks * dt * (vry - vn * ny)
-                sz -= ks * dt * (vrz - vn * nz)
                 fn = kn * U
-                lim = tanphi[mi, mj] * fn
-                s2 = sx * sx + sy * sy + sz * sz
-                if s2 > lim * lim:
-                    sc = lim / math.sqrt(s2)
-                    sx *= sc
-                    sy *= sc
-                    sz *= sc
+                sx, sy, sz = shear_update(sx, sy, sz, vrx, vry, vrz, nx, ny, nz, ks, dt,
+                                          tanphi[mi, mj] * fn)
                 fs[p, 0] = sx
                 fs[p, 1] = sy
                 fs[p, 2] = sz
@@ -196,24 +225,10 @@ def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
                 tiy += ai * qy
                 tiz += ai * qz
                 if roll:
-                    dtx = (wjx - wix) * dt
-                    dty = (wjy - wiy) * dt
-                    dtz = (wjz - wiz) * dt
-                    dn = dtx * nx + dty * ny + dtz * nz
-                    b1 = roll_beta[mi]
-                    b2 = roll_beta[mj]
-                    beta = 2.0 * b1 * b2 / (b1 + b2) if b1 > 0.0 and b2 > 0.0 else 0.0
-                    kr = beta * ks * ri * rj
-                    mx_ -= kr * (dtx - dn * nx)
-                    my_ -= kr * (dty - dn * ny)
-                    mz_ -= kr * (dtz - dn * nz)
-                    mlim = min(roll_eta[mi] * ri, roll_eta[mj] * rj) * fn
-                    m2 = mx_ * mx_ + my_ * my_ + mz_ * mz_
-                    if mlim >= 0.0 and m2 > mlim * mlim:
-                        sc = mlim / math.sqrt(m2)
-                        mx_ *= sc
-                        my_ *= sc
-                        mz_ *= sc
+                    mx_, my_, mz_ = rolling_update(mx_, my_, mz_, (wjx - wix) * dt, (wjy - wiy) * dt,
+                                                   (wjz - wiz) * dt, nx, ny, nz, roll_beta[mi],
+                                                   roll_beta[mj], ks, ri, rj, roll_eta[mi],
+                                                   roll_eta[mj], fn)
                     mr[p, 0] = mx_
                     mr[p, 1] = my_
                     mr[p, 2] = mz_

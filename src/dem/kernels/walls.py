@@ -28,7 +28,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import JIT, JIT_PAR
-from .pairs import rotate_history, stiffness
+from .pairs import rolling_update, rotate_history, shear_update, stiffness
 from .vec import cross, min_image, wrap
 
 NSLOT = 16
@@ -447,18 +447,9 @@ def wall_forces(chunk_r, rows, rstart, feat,
                 vrx = vsx - arm * cx - w_vel[w, 0]
                 vry = vsy - arm * cy - w_vel[w, 1]
                 vrz = vsz - arm * cz - w_vel[w, 2]
-                vn = vrx * nx + vry * ny + vrz * nz
-                sx -= ks * dt * (vrx - vn * nx)
-                sy -= ks * dt * (vry - vn * ny)
-                sz -= ks * dt * (vrz - vn * nz)
                 fn = kn * U
-                lim = tanphi[mw, ms] * fn
-                s2 = sx * sx + sy * sy + sz * sz
-                if s2 > lim * lim:
-                    sc = lim / math.sqrt(s2)
-                    sx *= sc
-                    sy *= sc
-                    sz *= sc
+                sx, sy, sz = shear_update(sx, sy, sz, vrx, vry, vrz, nx, ny, nz, ks, dt,
+                                          tanphi[mw, ms] * fn)
                 Fx = fn * nx + sx
                 Fy = fn * ny + sy
                 Fz = fn * nz + sz
@@ -466,22 +457,10 @@ def wall_forces(chunk_r, rows, rstart, feat,
                 tx = -arm * qx
                 ty = -arm * qy
                 tz = -arm * qz
-                if roll:
-                    dn = (wsx * nx + wsy * ny + wsz * nz)
-                    b1 = roll_beta[mw]
-                    b2 = roll_beta[ms]
-                    beta = 2.0 * b1 * b2 / (b1 + b2) if b1 > 0.0 and b2 > 0.0 else 0.0
-                    kr = beta * ks * Rw * r
-                    mx_ -= kr * dt * (wsx - dn * nx)
-                    my_ -= kr * dt * (wsy - dn * ny)
-                    mz_ -= kr * dt * (wsz - dn * nz)
-                    mlim = min(roll_eta[mw] * Rw, roll_eta[ms] * r) * fn
-                    m2 = mx_ * mx_ + my_ * my_ + mz_ * mz_
-                    if mlim >= 0.0 and m2 > mlim * mlim:
-                        sc = mlim / math.sqrt(m2)
-                        mx_ *= sc
-                        my_ *= sc
-                        mz_ *= sc
+                if roll:  # the wall does not turn: dtheta = w_s dt
+                    mx_, my_, mz_ = rolling_update(mx_, my_, mz_, wsx * dt, wsy * dt, wsz * dt, nx, ny,
+                                                   nz, roll_beta[mw], roll_beta[ms], ks, Rw, r,
+                                                   roll_eta[mw], roll_eta[ms], fn)
                     tx += mx_
                     ty += my_
                     tz += mz_

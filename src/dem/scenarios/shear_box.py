@@ -514,9 +514,10 @@ class ShearRun:
 
     def measured_inertial_number(self) -> float:
         """I = gamma_dot d50 sqrt(rho/sigma_n) in the shear zone: gamma_dot is the largest mean
-        shear rate across any 5 d50 thick band of the x-velocity profile, from the grains'
+        shear rate across any band of thickness h_ref (the zone thickness the velocity was
+        designed for, 10 d50 by default) of the x-velocity profile, from the grains'
         displacement since the previous history row (1 d50 bins; time-averaged, so contact
-        rattling does not count)."""
+        rattling does not count).  A 5 d50 window reads up to about 2x more in thin zones."""
         s, cfg = self.sp.system, self.cfg
         prev = self.state.get("u_prev")  # (time, x-displacements) at the previous row
         now = (s.time, s.B.u[:, 0].tolist())
@@ -535,7 +536,7 @@ class ShearRun:
             return float("nan")
         zc = (edges[:-1] + 0.5 * cfg.d50)[good]
         v = vx[good] / cnt[good]
-        w = 5.0 * cfg.d50
+        w = cfg.h_ref_d50 * cfg.d50
         zs = zc[zc + w <= zc[-1]]
         if len(zs) == 0:
             return float("nan")
@@ -645,11 +646,15 @@ class ShearRun:
         e_vals = [c.e for c in measure.void_ratio_cells(cells, s.M.x, s.M.rad, z_wall=zb,
                                                         z_ceiling=sp.top_height(), n_points=2**13)]
         t_s = measure.shear_zone_thickness(cells.z, p_om.mean)
+        finite = np.isfinite(p_om.mean)
+        # the 5 % level not reached below the top: the zone spans the specimen (lower bound)
+        t_s_min = float(cells.z[finite][-1]) if (t_s != t_s and finite.any()) else t_s
         return {"u_x": u_box, "z": cells.z.tolist(), "omega": p_om.mean.tolist(),
                 "u": p_ux.mean.tolist(), "count": p_om.count.tolist(),
                 "omega_d50_over_u": np.asarray(ratio).tolist(),
                 "void_ratio": np.asarray(e_vals, float).tolist(),
-                "t_s": t_s, "slip_u": slip, "B": B, "omega_interface": omega, "A": A,
+                "t_s": t_s, "t_s_min": t_s_min, "slip_u": slip, "B": B,
+                "omega_interface": omega, "A": A,
                 "n_interface": int(len(gset))}
 
 
@@ -854,6 +859,8 @@ def _finish(run: ShearRun, folder, wall_s: float) -> dict:
             "omega": float(p["omega_interface"]), "A": p["A"],
             "n_prime": n_, "t_prime": t_, "m_prime": m_, "C": C,
             "t_s_d50": float(p["t_s"] / cfg.d50) if p["t_s"] == p["t_s"] else None,
+            "t_s_min_d50": (float(p["t_s_min"] / cfg.d50) if p.get("t_s_min") == p.get("t_s_min")
+                            and p.get("t_s_min") is not None else None),
             "inertial_number_max": I_max,
             "phi_bottom_res_deg": float(measure.residual_mean(u, np.asarray(h["phi_bottom_deg"]),
                                                               *cfg.residual)[0]),
