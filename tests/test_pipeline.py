@@ -258,3 +258,29 @@ def test_real_tiny_pipeline_killed_midway_and_rerun(tmp_path):
     r3 = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert r3.returncode == r.returncode and mtimes(out) == before
     assert "report" in r3.stdout and "up to date, skipped" in r3.stdout
+
+
+def test_failing_fe_case_is_reported_and_the_rest_goes_on(tmp_path):
+    out, _ = synthetic(tmp_path, rns=(1.0, 0.5, 0.25))
+    bad = tmp_path / "bad.toml"
+    bad.write_text("G = 30e6\nbogus_key = 1\n")
+    s = make_settings(out, preset="tiny", rns=(1.0, 0.5, 0.25), models=("spheres",),
+                      material=str(bad))
+    summ = run_pipeline(s, log=lambda *a: None, dem_runner=never)
+    fe = summ.stages[1]
+    assert len(fe.failed) == 3 and summ.failed == 3 and summ.report == "ran"
+    assert all("bogus_key" in err for _, err in fe.failed)
+    assert (out / "fe" / "spheres_rn0.5_kinematic" / "error.txt").is_file()
+    assert (out / "laws_spheres.json").is_file()                     # the fit went on
+    md = (out / "report.md").read_text()
+    assert "spheres_rn0.5_kinematic failed** (" in md and "bogus_key" in md
+    # with a good material the failed cases run, the stamp of each records it
+    good = tmp_path / "good.toml"
+    good.write_text("G = 30e6\n")
+    s2 = make_settings(out, preset="tiny", rns=(1.0, 0.5, 0.25), models=("spheres",),
+                       material=str(good))
+    summ2 = run_pipeline(s2, log=lambda *a: None, dem_runner=never)
+    assert summ2.failed == 0 and len(summ2.stages[1].ran) == 3
+    stamp = json.loads((out / "fe" / "spheres_rn0.5_kinematic" / "pipeline_stamp.json").read_text())
+    assert stamp["argv"][stamp["argv"].index("--material") + 1] == str(good)
+    assert not (out / "fe" / "spheres_rn0.5_kinematic" / "error.txt").exists()

@@ -208,6 +208,7 @@ def test_c_coordination_times_and_fe_tables(tmp_path):
     assert k["phi_peak_deg"]["diff"] == pytest.approx(40.0 - dem["phi_peak_deg"])
     assert k["phi_res_deg"]["diff"] == pytest.approx(33.0 - dem["phi_res_deg"])
     assert (k["A"], k["B"], k["C"]) == (0.2, 0.5, 2.0)
+    assert (k["H"], k["U_max"]) == (10e-3, 7e-3)                      # from result.json
     assert fe[(1.0, "fixed")]["phi_peak_deg"]["fe"] == 47.0
     times = tables["times"]
     assert sum(r["wall_s"] for r in times if r["kind"] == "DEM") == pytest.approx(6 * 100.0)

@@ -631,8 +631,10 @@ def run_fe_case(case: FECase) -> tuple[str, str | None]:
             contextlib.redirect_stderr(logf):
         try:
             rc = layer_cmd.run(args)
-        except (ValueError, OSError) as exc:
+        except Exception as exc:  # noqa: BLE001 - reported per case, the pipeline goes on
             msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            if not isinstance(exc, (ValueError, OSError)):
+                msg = f"{type(exc).__name__}: {msg}"
             err_file.write_text(traceback.format_exc())
             return "failed", msg
     if err_file.exists():

@@ -509,8 +509,9 @@ def md_table_laws(rows) -> str:
 
 
 def md_table_fe(rows) -> str:
-    head = ["model", "R_n", "mode", "A, B, C applied", "φ_peak FE [°]", "DEM", "Δ",
-            "φ(end) FE [°]", "DEM φ_res", "Δ", "ε_v FE [%]", "DEM", "t_s FE [d50]", "DEM", "status"]
+    head = ["model", "R_n", "mode", "A, B, C applied", "H [mm]", "U [mm]", "φ_peak FE [°]", "DEM",
+            "Δ", "φ(end) FE [°]", "DEM φ_res", "Δ", "ε_v FE [%]", "DEM", "t_s FE [d50]", "DEM",
+            "status"]
     out = []
     for r in rows:
         p, q, e, t = r["phi_peak_deg"], r["phi_res_deg"], r["eps_v_res"], r["t_s_d50"]
@@ -519,8 +520,9 @@ def md_table_fe(rows) -> str:
         status = r["status"] + (f" ({r['error']})" if r["error"] else "")
         if r["laws_fallback"] and r["mode"] != "fixed":
             abc += " (eqs 7–9)"
-        out.append([r["model"], f"{r['Rn']:g}", r["mode"], abc,
-                    fmt(p["fe"], "{:.1f}"), fmt(p["dem"], "{:.1f}"), fmt(p["diff"], "{:+.1f}"),
+        mm = lambda v: None if v is None else 1e3 * v  # noqa: E731
+        out.append([r["model"], f"{r['Rn']:g}", r["mode"], abc, fmt(mm(r["H"]), "{:g}"),
+                    fmt(mm(r["U_max"]), "{:g}"), fmt(p["fe"], "{:.1f}"), fmt(p["dem"], "{:.1f}"), fmt(p["diff"], "{:+.1f}"),
                     fmt(q["fe"], "{:.1f}"), fmt(q["dem"], "{:.1f}"), fmt(q["diff"], "{:+.1f}"),
                     fmt(_pct(e["fe"]), "{:.2f}"), fmt(_pct(e["dem"]), "{:.2f}"),
                     fmt(t["fe"], "{:.1f}"), fmt(t["dem"], "{:.1f}"), status])
@@ -886,7 +888,7 @@ def _status_lines(data: ReportData) -> list[str]:
                  + (f", DEM overrides {s.get('dem_overrides')}" if s.get("dem_overrides") else ""))
     presets = sorted({(c.stats or {}).get("config", {}).get("mode", "?") for c in data.finished()})
     if data.finished():
-        L.append(f"* DEM runs: {_rel(data, data.dem_root)}/ (box mode: {', '.join(presets)})")
+        L.append(f"* DEM runs: `{_rel(data, data.dem_root)}/` (mode: {', '.join(presets)})")
     for m in MODELS:
         fin = sorted((c.rn for c in data.finished(m)), reverse=True)
         bad = [c for c in data.dem if c.model == m and c.status != "finished"]
@@ -962,9 +964,9 @@ def render(data: ReportData, figs: dict, tables: dict) -> str:
           "## 6. DEM against the FE layer (cf. Fig. 14)", "",
           _fig_md(figs, "profiles", "DEM and FE profiles of u_x and omega"), "",
           _fig_md(figs, "fe_phi", "DEM and FE phi_w"), "",
-          "FE layer (same height, final displacement and σ_n as the DEM) against the DEM run at the "
-          "same R_n; φ(end) is the FE value at its final displacement, compared with the DEM "
-          "residual φ_res:", "",
+          "The FE layer (height H, sheared to U; the pipeline takes both from the DEM preset) "
+          "against the DEM run at the same R_n; φ(end) is the FE value at U, compared with the "
+          "DEM residual φ_res; Δ = FE − DEM:", "",
           md_table_fe(tables["fe"]) if tables["fe"] else "_No FE layers found._", "",
           "## 7. Coordination number (cf. Fig. 20, section 4.2.3)", "",
           _fig_md(figs, "coordination", "coordination number against u_x"), "",
