@@ -816,7 +816,7 @@ def fig_fe_phi(data, folder) -> str | None:
         return None
     plt = _plt()
     col = _colours(_all_rns(data))
-    fig, axs = plt.subplots(1, len(models), figsize=(6 * len(models), 4), squeeze=False)
+    fig, axs = plt.subplots(1, len(models), figsize=(max(9, 6 * len(models)), 4.5), squeeze=False)
     for ax, m in zip(axs[0], models):
         for f in sorted(data.fe_cases(m), key=lambda f: -f.rn):
             h = (f.result or {}).get("history") or {}
@@ -846,7 +846,7 @@ def fig_coordination(data, folder) -> str | None:
         return None
     plt = _plt()
     col = _colours(_all_rns(data))
-    fig, axs = plt.subplots(1, len(models), figsize=(6 * len(models), 4), squeeze=False)
+    fig, axs = plt.subplots(1, len(models), figsize=(max(9, 6 * len(models)), 4.5), squeeze=False)
     for ax, m in zip(axs[0], models):
         for c in sorted(data.finished(m), key=lambda c: -c.rn):
             if c.history is not None and "coordination" in c.history:
