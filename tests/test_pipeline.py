@@ -284,3 +284,13 @@ def test_failing_fe_case_is_reported_and_the_rest_goes_on(tmp_path):
     stamp = json.loads((out / "fe" / "spheres_rn0.5_kinematic" / "pipeline_stamp.json").read_text())
     assert stamp["argv"][stamp["argv"].index("--material") + 1] == str(good)
     assert not (out / "fe" / "spheres_rn0.5_kinematic" / "error.txt").exists()
+
+
+def test_pipeline_and_report_modules_import_light():
+    """`dembc --help` stays fast: the stage modules load no numpy/numba/matplotlib/dem/FE."""
+    code = ("import sys, bridge.pipeline, bridge.report, bridge.commands.pipeline, "
+            "bridge.commands.report\n"
+            "print(sorted({m.split('.')[0] for m in sys.modules if m.split('.')[0] in "
+            "('numpy', 'numba', 'matplotlib', 'dem', 'cosserat', 'scipy')}))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == "[]", r.stdout + r.stderr
