@@ -536,7 +536,7 @@ class ShearRun:
             return float("nan")
         zc = (edges[:-1] + 0.5 * cfg.d50)[good]
         v = vx[good] / cnt[good]
-        w = cfg.h_ref_d50 * cfg.d50
+        w = min(cfg.h_ref_d50 * cfg.d50, 0.5 * (zc[-1] - zc[0]))  # thin specimens: half the height
         zs = zc[zc + w <= zc[-1]]
         if len(zs) == 0:
             return float("nan")
