@@ -862,6 +862,8 @@ def _finish(run: ShearRun, folder, wall_s: float) -> dict:
             "t_s_min_d50": (float(p["t_s_min"] / cfg.d50) if p.get("t_s_min") == p.get("t_s_min")
                             and p.get("t_s_min") is not None else None),
             "inertial_number_max": I_max,
+            "inertial_number_res": float(measure.residual_mean(u, np.asarray(h["inertial_number"]),
+                                                               *cfg.residual)[0]),
             "phi_bottom_res_deg": float(measure.residual_mean(u, np.asarray(h["phi_bottom_deg"]),
                                                               *cfg.residual)[0]),
             "sigma_n_err_res": float(measure.residual_mean(u, np.asarray(h["sigma_n_err"]),
