@@ -187,8 +187,9 @@ PRESETS = {
     "paper": dict(mode="box", length=0.1, width=5e-3, height=0.02, u_max=8e-3,
                   residual=(6.5e-3, 7.5e-3), u_profile=7e-3),
     # reduced: periodic 16 x 6 x 20 d50, sheared to 14 d50 (minutes)
+    # (designed for I = 8e-4 so that the measured zone I stays below 1e-3)
     "quick": dict(mode="periodic", length=8e-3, width=3e-3, height=10e-3, u_max=7e-3,
-                  residual=(6e-3, 7e-3), dt_safety=0.7),
+                  residual=(6e-3, 7e-3), dt_safety=0.7, inertial_number=8e-4),
     # tests only: a few hundred grains, fast loading (not quasi-static)
     "tiny": dict(mode="periodic", length=4e-3, width=3e-3, height=4e-3, u_max=6e-4,
                  residual=(4e-4, 6e-4), inertial_number=1e-2, prep_growth=6, prep_steps=500,
