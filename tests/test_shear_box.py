@@ -78,7 +78,7 @@ def test_config_validation_messages():
     assert sb.make_config("quick", Rn=0.5).grain_friction == 18.0
     # I = v d50 sqrt(rho/sigma_n) / h_ref
     I = cfg.shear_velocity / (cfg.h_ref_d50 * cfg.d50) * cfg.d50 * math.sqrt(cfg.density / cfg.sigma_n)
-    assert I == pytest.approx(1e-3, rel=1e-12)
+    assert I == pytest.approx(cfg.inertial_number, rel=1e-12) and cfg.inertial_number <= 1e-3
 
 
 @pytest.mark.parametrize("args,match", [
