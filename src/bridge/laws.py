@@ -184,6 +184,7 @@ class Law:
     cov: tuple | None = None            #: covariance matrix of params (order of the form)
     alternatives: tuple = ()            #: other Laws fitted to compare (no nesting)
     skipped: tuple = ()                 #: ({"form", "domain", "reason"}, ...) not fitted
+    excluded: tuple = ()                #: ({"Rn", "value", "reason"}, ...) points left out
 
     @property
     def spec(self) -> Form:
@@ -220,6 +221,8 @@ class Law:
             d["alternatives"] = [a.to_dict() for a in self.alternatives]
         if self.skipped:
             d["skipped"] = [dict(s) for s in self.skipped]
+        if self.excluded:
+            d["excluded"] = [dict(s) for s in self.excluded]
         return d
 
 
@@ -260,6 +263,16 @@ def fit_law(points: Points, form: str, domain: str = "interface",
     if domain not in DOMAINS:
         raise LawsError(f"unknown fit domain {domain!r}; known: {', '.join(DOMAINS)}")
     pts = points.select(domain, Rn_crit, positive_Rn=spec.singular_at_zero)
+    excluded = ()
+    if points.quantity == "C" and np.any(pts.value <= 0):
+        # the C forms are positive: a wall couple of the opposite sense (C <= 0, e.g.
+        # counter-rotating grains trapped in rough grooves) is outside the law; record it
+        bad = pts.value <= 0
+        excluded = tuple({"Rn": float(r), "value": float(v), "reason": "C <= 0: the wall couple "
+                          "has the opposite sense to t' (outside the positive C laws)"}
+                         for r, v in zip(pts.Rn[bad], pts.value[bad]))
+        pts = Points(pts.quantity, pts.Rn[~bad], pts.value[~bad],
+                     None if pts.err is None else pts.err[~bad])
     x, y = pts.Rn, pts.value
     n, k = len(x), len(spec.params)
     where = ("0 <= R_n < %g" % Rn_crit) if domain == "interface" else "all R_n"
@@ -320,7 +333,7 @@ def fit_law(points: Points, form: str, domain: str = "interface",
         Rn_range=(float(x.min()), float(x.max())),
         r2=_clean(1.0 - chi2 / sst) if sst > 0 else None,
         aic=_clean(aic), aicc=_clean(aicc), n_points=n, chi2_dof=_clean(chi2 / (n - k)),
-        sigma=how, cov=tuple(tuple(float(c) for c in row) for row in pcov))
+        sigma=how, cov=tuple(tuple(float(c) for c in row) for row in pcov), excluded=excluded)
 
 
 def fit_quantity(points: Points, candidates: Sequence[tuple[str, str]],
@@ -652,7 +665,8 @@ def _parse_law(d: Any, q: str, where: str, source: str, Rn_crit: float,
                aicc=_opt_num(d, "aicc", where, source), n_points=n,
                chi2_dof=_opt_num(d, "chi2_dof", where, source), sigma=str(d.get("sigma", "")),
                cov=None if cov is None else tuple(tuple(float(c) for c in r) for r in cov),
-               alternatives=alts, skipped=tuple(d.get("skipped", ())))
+               alternatives=alts, skipped=tuple(d.get("skipped", ())),
+               excluded=tuple(d.get("excluded", ())))
 
 
 def _parse_laws(data: Any, source: str) -> Laws:

@@ -145,6 +145,9 @@ def format_laws(laws) -> str:
     lines.append(f"* = written as the law.  R_n >= {laws.Rn_crit:g}: fully rough, "
                  f"omega = u = v = 0.  ΔAIC: against the best fit to the same points.")
     lines += [f"weights {q}: {laws.law(q).sigma}" for q in ("A", "B", "C")]
+    for q in ("A", "B", "C"):
+        for e in laws.law(q).excluded:
+            lines.append(f"excluded from {q}: R_n = {e['Rn']:g}, {q} = {e['value']:.4g} ({e['reason']})")
     return "\n".join(lines)
 
 
