@@ -15,7 +15,8 @@ HELP = "triaxial calibration test (DEM): E, nu, phi_max, psi, phi_res per sigma_
 
 
 def add_arguments(p):
-    p.add_argument("--model", choices=("clumps", "spheres"), default="spheres")
+    p.add_argument("--model", choices=("clumps", "spheres"), default=None,
+                   help="particle model (default: the config's, else spheres)")
     p.add_argument("--sigma-c", default="200e3", help="comma-separated confining pressures [Pa]")
     p.add_argument("--preset", default="quick", help="paper | quick | tiny")
     p.add_argument("--config", help="TOML file of triaxial parameters")

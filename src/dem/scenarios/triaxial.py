@@ -54,7 +54,7 @@ class TriaxialConfig:
     eta: float = 0.4
     prep_friction_deg: tuple = ()
     prep_growth: int = 10
-    prep_steps: int = 500
+    prep_steps: int = 1000
     prep_max_blocks: int = 60
     servo_gain: float = 0.2
     dt_safety: float = 0.6
@@ -113,7 +113,7 @@ class TriaxialConfig:
 
 PRESETS = {
     "paper": dict(size=0.1, eps1_max=0.2, inertial_number=1e-4),
-    "quick": dict(size=0.05, eps1_max=0.15),
+    "quick": dict(size=0.05, eps1_max=0.2),
     "tiny": dict(size=0.03, eps1_max=0.02, inertial_number=1e-2, prep_growth=5, prep_steps=300,
                  prep_max_blocks=10, prep_friction_deg=(0.0,), e0=0.65, e0_tol=0.15, history_deps=2e-3),
 }
@@ -200,12 +200,13 @@ class Triaxial:
         W, D, H = self.dims()
         return measure.void_ratio_box(W * D * H, [self.grain_volume])
 
-    def servo(self, names, sigma, vmax):
+    def servo(self, names, sigma, vmax, gain=None):
         W, D, H = self.dims()
         area = {"top": W * D, "right": D * H, "back": W * H}
         push = {"top": (0, 0, 1), "right": (1, 0, 0), "back": (0, 1, 0)}
         for nm in names:
-            self.s.set_servo(self.w[nm], push[nm], sigma * area[nm], gain=self.cfg.servo_gain, vmax=vmax)
+            self.s.set_servo(self.w[nm], push[nm], sigma * area[nm], gain=gain or self.cfg.servo_gain,
+                             vmax=vmax)
 
     def update_servo_targets(self, names, sigma):
         """Keep the servo force targets equal to sigma times the current wall areas."""
@@ -267,7 +268,10 @@ class Triaxial:
         v = cfg.strain_rate * H0
         s.set_servo(self.w["top"], (0, 0, 0), 0.0)
         s.set_wall_velocity(self.w["top"], (0, 0, -v))
-        self.servo(("right", "back"), cfg.sigma_c, vmax=max(v, 1e-6))
+        # lateral walls may have to move out faster than the top comes down (dilation)
+        # (a proportional servo lags a moving wall by dF/F* = v K_w dt/(g F*): a higher gain)
+        self.servo(("right", "back"), cfg.sigma_c, vmax=max(3.0 * v, 1e-6),
+                   gain=max(cfg.servo_gain, 0.6))
         step0, t0 = s.step, s.time
         s.mean_wall_forces(reset=True)
         while True:

@@ -1,0 +1,76 @@
+"""The DEM triaxial test (issue 7): lateral servo, measures, bad input."""
+import numpy as np
+import pytest
+
+from dem.scenarios import triaxial as tx
+
+
+@pytest.fixture(scope="module")
+def tiny_triax(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("triax") / "sc200k"
+    cfg = tx.make_config("tiny", "spheres", 2e5, {"inertial_number": 1e-3, "eps1_max": 0.01,
+                                                  "threads": 1})
+    tx.run_triaxial(cfg, folder, log=lambda *a: None, progress=False)
+    return cfg, folder
+
+
+def test_lateral_servo_holds_sigma3_within_two_percent(tiny_triax):
+    from dem.io import read_history
+
+    cfg, folder = tiny_triax
+    h = read_history(folder / "history.csv")
+    late = h["eps1"] > 0.002  # after the first rows of loading
+    for col in ("sigma_x", "sigma_y"):
+        err = np.abs(h[col][late] / cfg.sigma_c - 1)
+        assert err.mean() < 0.02, col
+    assert np.all(np.diff(h["eps1"]) > 0)  # strain-controlled loading
+    assert h["sigma1"][late].mean() > 1.2 * cfg.sigma_c  # deviatoric load builds up
+
+
+def test_triax_command_measures_and_skip(tiny_triax, capsys):
+    import json
+    import os
+    import shutil
+
+    from bridge.cli import main
+
+    cfg, folder = tiny_triax
+    root = folder.parent / "cli"
+    shutil.copytree(folder, root / "sc200k")
+    assert main(["triax", "--model", "spheres", "--sigma-c", "2e5", "--preset", "tiny", "-o", str(root),
+                 "--quiet"]) == 0
+    st = json.loads((root / "sc200k" / "stats.json").read_text())
+    r = st["results"]
+    from bridge import triax
+
+    h = triax.read_history(root / "sc200k" / "history.csv")
+    phi = np.degrees(np.arcsin((h.sigma1 - h.sigma3) / (h.sigma1 + h.sigma3)))
+    assert r["phi_max_deg"] == pytest.approx(phi.max(), abs=1e-9)  # sin phi = (s1 - s3)/(s1 + s3)
+    assert r["E"] > 0 and 0 < r["nu"] < 0.5
+    assert "skipped" not in capsys.readouterr().out
+    assert main(["triax", "--model", "spheres", "--sigma-c", "2e5", "--preset", "tiny", "-o", str(root)]) == 0
+    assert "finished, skipped" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args,match", [
+    (["--sigma-c=-5e4"], "must be > 0"),
+    (["--sigma-c", "2e5", "--set", "e0=0.2"], "below what the grading"),
+    (["--sigma-c", "2e5", "--preset", "huge"], "unknown preset"),
+    (["--sigma-c", "2e5", "--set", "model=\"ellipsoids\""], "model"),
+])
+def test_triax_bad_input_exits_2_writes_nothing(tmp_path, capsys, args, match):
+    from bridge.cli import main
+
+    out = tmp_path / "t"
+    assert main(["triax", *args, "-o", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and match in err[0]
+    assert not out.exists()
+
+
+def test_unknown_model_flag_is_rejected(capsys):
+    from bridge.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["triax", "--model", "discs", "-o", "x"])
+    assert e.value.code == 2
