@@ -339,7 +339,9 @@ def run_dem(s: Settings, log=print, runner=None) -> StageLog:
     if not todo:
         return st
     threads = int(ov.get("threads") or 0) or max(1, (os.cpu_count() or 1) // s.jobs)
-    work = [(m, rn, str(folder), _recorded_threads(folder) or threads)
+    # a resumed case keeps its recorded thread count (bit-identical continuation) unless
+    # that would oversubscribe the cores: two 2-thread cases on 2 cores run ~3.5x slower
+    work = [(m, rn, str(folder), min(_recorded_threads(folder) or threads, threads))
             for m, rn, folder, _ in todo]
     u_max = {str(folder): cfg.u_max for _, _, folder, cfg in todo}
     def done(folder, stats, err, elapsed):

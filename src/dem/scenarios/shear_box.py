@@ -872,8 +872,10 @@ def _finish(run: ShearRun, folder, wall_s: float) -> dict:
             "leaked_grains": int(np.max(h["leaked"])) if len(h["leaked"]) else 0,
             "interface_grains": p["n_interface"],
         },
-        "run": {"wall_clock_s": wall_s + float(sp.info.get("prep_wall_s", 0.0)),
-                "shear_wall_clock_s": run.state["t_shear_s"], "steps": int(s.step),
+        # preparation + shear summed over every session of a resumed run
+        "run": {"wall_clock_s": float(sp.info.get("prep_wall_s", 0.0)) + run.state["t_shear_s"],
+                "shear_wall_clock_s": run.state["t_shear_s"], "session_wall_clock_s": wall_s,
+                "steps": int(s.step),
                 "prep_steps": int(sp.info.get("prep_steps", 0)), "spheres": int(s.n_members),
                 "grains": int(s.n_bodies), "dt": s.dt, "threads": s.threads},
         "files": {"history": "history.csv", "profiles": "profiles.csv", "vtk": "particles.pvd"},
