@@ -152,3 +152,15 @@ def test_resume_after_interruption_matches_uninterrupted_run(tiny_run):
     assert stats_b["results"] == stats["results"]
     assert (b / "history.csv").read_text().splitlines() == a_hist
     assert sb.run_shear(cfg, b, resume=True, progress=False, log=lambda *a: None)["results"] == stats["results"]
+
+
+def test_sweep_threads_follow_set_threads_else_cores_over_jobs(monkeypatch):
+    import os
+
+    from bridge.commands.sweep import case_threads
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 8)
+    assert case_threads({}, 1) == 8
+    assert case_threads({}, 3) == 2
+    assert case_threads({}, 16) == 1
+    assert case_threads({"threads": 1}, 1) == 1   # --set threads=1 is honoured

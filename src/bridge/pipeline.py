@@ -338,7 +338,9 @@ def run_dem(s: Settings, log=print, runner=None) -> StageLog:
             todo.append((m, rn, folder, cfg))
     if not todo:
         return st
-    threads = int(ov.get("threads") or 0) or max(1, (os.cpu_count() or 1) // s.jobs)
+    from .commands.sweep import case_threads
+
+    threads = case_threads(ov, s.jobs)
     # a resumed case keeps its recorded thread count (bit-identical continuation) unless
     # that would oversubscribe the cores: two 2-thread cases on 2 cores run ~3.5x slower
     work = [(m, rn, str(folder), min(_recorded_threads(folder) or threads, threads))

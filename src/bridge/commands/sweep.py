@@ -32,6 +32,13 @@ def cases(rns, models, root):
     return [(m, rn, case_folder(root, m, rn)) for m in models for rn in rns]
 
 
+def case_threads(ov: dict, jobs: int) -> int:
+    """Numba threads per case: ``--set threads=N`` if given, else cores // jobs (>= 1).
+    More threads than cores in total is costly: an oversubscribed 2-thread case was
+    measured 3.5-10x slower on 2 cores."""
+    return int(ov.get("threads") or 0) or max(1, (os.cpu_count() or 1) // jobs)
+
+
 def run_case(model, rn, folder, preset, ov, threads):
     """Worker (a separate process): one shear test, errors returned as text."""
     os.environ["NUMBA_NUM_THREADS"] = str(threads)
@@ -84,7 +91,7 @@ def run(args) -> int:
         (done if os.path.exists(os.path.join(folder, "stats.json")) else todo).append((m, rn, folder))
     for _, _, folder in done:
         print(f"{folder}: finished, skipped")
-    threads = max(1, (os.cpu_count() or 1) // args.jobs)
+    threads = case_threads(ov, args.jobs)
     failed = 0
     ctx = mp.get_context("spawn")
     with cf.ProcessPoolExecutor(max_workers=args.jobs, mp_context=ctx) as pool:
