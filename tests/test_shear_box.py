@@ -164,3 +164,49 @@ def test_sweep_threads_follow_set_threads_else_cores_over_jobs(monkeypatch):
     assert case_threads({}, 3) == 2
     assert case_threads({}, 16) == 1
     assert case_threads({"threads": 1}, 1) == 1   # --set threads=1 is honoured
+
+
+def test_sweep_worker_exits_when_the_sweep_is_killed(tmp_path):
+    """A killed `dembc sweep` must not leave workers writing into the case folders."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    pidfile = tmp_path / "child.pid"
+    script = tmp_path / "fake_sweep.py"
+    script.write_text(f"""
+import multiprocessing as mp, os, time
+def child(ppid, path):
+    from bridge.commands.sweep import watch_parent
+    watch_parent(ppid)
+    open(path, "w").write(str(os.getpid()))
+    time.sleep(60)
+if __name__ == "__main__":
+    p = mp.get_context("spawn").Process(target=child, args=(os.getpid(), {str(pidfile)!r}))
+    p.start(); time.sleep(60)
+""")
+    parent = subprocess.Popen([sys.executable, str(script)])
+    t0 = time.time()
+    while not pidfile.exists() or not pidfile.read_text():
+        assert time.time() - t0 < 60, "worker did not start"
+        time.sleep(0.1)
+    child = int(pidfile.read_text())
+    parent.send_signal(signal.SIGKILL)
+    parent.wait()
+    t0 = time.time()
+    while time.time() - t0 < 10:
+        try:
+            os.kill(child, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.2)
+        try:  # reap if it became our zombie (it is reparented to init, normally)
+            os.waitpid(child, os.WNOHANG)
+        except ChildProcessError:
+            pass
+    else:
+        os.kill(child, signal.SIGKILL)
+        raise AssertionError("worker still alive 10 s after its sweep was killed")
+    assert time.time() - t0 < 5.0

@@ -285,16 +285,9 @@ def _recorded_threads(folder: Path):
 
 def _dem_worker(parent_pid, model, rn, folder, preset, ov, threads):
     """Spawned worker: one case via ``sweep.run_case``; exits if the pipeline process dies."""
-    import threading
+    from .commands.sweep import run_case, watch_parent
 
-    def watch():
-        while True:
-            time.sleep(1.0)
-            if os.getppid() != parent_pid:
-                os._exit(3)
-
-    threading.Thread(target=watch, daemon=True).start()
-    from .commands.sweep import run_case
+    watch_parent(parent_pid)
 
     t0 = time.time()
     return (*run_case(model, rn, folder, preset, ov, threads), time.time() - t0)

@@ -39,6 +39,26 @@ def case_threads(ov: dict, jobs: int) -> int:
     return int(ov.get("threads") or 0) or max(1, (os.cpu_count() or 1) // jobs)
 
 
+def watch_parent(parent_pid: int) -> None:
+    """In a worker: exit within a second once the process that spawned it is gone, so a
+    killed sweep or pipeline leaves nothing writing into a case folder."""
+    import threading
+    import time
+
+    def watch():
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent_pid:
+                os._exit(3)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _sweep_worker(parent_pid, model, rn, folder, preset, ov, threads):
+    watch_parent(parent_pid)
+    return run_case(model, rn, folder, preset, ov, threads)
+
+
 def run_case(model, rn, folder, preset, ov, threads):
     """Worker (a separate process): one shear test, errors returned as text."""
     os.environ["NUMBA_NUM_THREADS"] = str(threads)
@@ -95,7 +115,8 @@ def run(args) -> int:
     failed = 0
     ctx = mp.get_context("spawn")
     with cf.ProcessPoolExecutor(max_workers=args.jobs, mp_context=ctx) as pool:
-        futs = [pool.submit(run_case, m, rn, folder, args.preset, ov, threads) for m, rn, folder in todo]
+        futs = [pool.submit(_sweep_worker, os.getpid(), m, rn, folder, args.preset, ov, threads)
+                for m, rn, folder in todo]
         for fut in cf.as_completed(futs):
             folder, stats, err = fut.result()
             if err:
