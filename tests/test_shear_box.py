@@ -210,3 +210,32 @@ if __name__ == "__main__":
         os.kill(child, signal.SIGKILL)
         raise AssertionError("worker still alive 10 s after its sweep was killed")
     assert time.time() - t0 < 5.0
+
+
+def test_runaway_keeps_the_last_good_checkpoint_and_saves_the_state_in_the_folder(
+        tiny_run, tmp_path, monkeypatch):
+    """A runaway body must not overwrite the good checkpoint with the bad state."""
+    from dem.system import SimulationError
+
+    cfg, root, _ = tiny_run
+    real_run = sb.ShearRun.run
+
+    def run_then_explode(self, history, checkpoint_cb=None, **kw):
+        s = self.sp.system
+        s.run(20)
+        checkpoint_cb()                      # a good checkpoint at this step
+        self.good_step = s.step
+        s.B.v[0] = 1e3 * s.S.vmax            # a body far beyond 0.1 r_min/dt
+        s.run(50)
+
+    monkeypatch.setattr(sb.ShearRun, "run", run_then_explode)
+    folder = tmp_path / "boom"
+    with pytest.raises(SimulationError, match="is kept") as err:
+        sb.run_shear(cfg, folder, progress=False, log=lambda *a: None, specimen_folder=root / "a")
+    monkeypatch.setattr(sb.ShearRun, "run", real_run)
+    ck = json.loads((folder / "checkpoint.json").read_text())
+    assert "dt_safety" in str(err.value)
+    assert (folder / "failed_state.npz").exists()
+    good = System.load(folder / "checkpoint.npz", threads=1)
+    assert good.step == ck["step"]
+    assert np.max(np.linalg.norm(good.B.v, axis=1)) < good.S.vmax   # not the runaway state

@@ -726,6 +726,7 @@ def run_shear(cfg: ShearBoxConfig, folder, resume: bool = False, log=print, prog
         run.start()
         history = History(os.path.join(folder, "history.csv"), HISTORY_COLUMNS)
     s = sp.system
+    s.fail_path = os.path.join(folder, "failed_state.npz")
     pvd_entries = list(run.state.get("pvd", []))
 
     def snapshot(k):
@@ -753,11 +754,17 @@ def run_shear(cfg: ShearBoxConfig, folder, resume: bool = False, log=print, prog
         bar.close()
         history.close()
         raise
-    except SimulationError:
-        checkpoint()
+    except SimulationError as exc:
+        # keep the last good checkpoint (the state now is the runaway one; the engine wrote
+        # its last good chunk to failed_state.npz in the case folder for inspection)
         bar.close()
         history.close()
-        raise
+        ck = read_json(os.path.join(folder, "checkpoint.json")) if os.path.exists(
+            os.path.join(folder, "checkpoint.json")) else None
+        where = (f"the checkpoint at step {ck['step']} is kept" if ck else "no checkpoint was written yet")
+        raise SimulationError(f"{exc}; {where}. A smaller time step usually cures this: rerun in a "
+                              f"new folder with --set dt_safety={0.7 * cfg.dt_safety:.2g}",
+                              exc.step, exc.path) from exc
     bar.close()
     history.close()
     snapshot(run.state["snap_index"])
