@@ -212,29 +212,48 @@ if __name__ == "__main__":
     assert time.time() - t0 < 5.0
 
 
+def _exploding_run(real_run, times):
+    """ShearRun.run that checkpoints, then sends a body far beyond 0.1 r_min/dt ``times``
+    times, and afterwards shears normally."""
+    calls = {"n": 0}
+
+    def run(self, history, checkpoint_cb=None, **kw):
+        calls["n"] += 1
+        if calls["n"] > times:
+            return real_run(self, history, checkpoint_cb=checkpoint_cb, **kw)
+        s = self.sp.system
+        s.run(20)
+        checkpoint_cb()                      # a good checkpoint at this step
+        s.B.v[0] = 1e3 * s.S.vmax
+        s.run(50)
+    return run
+
+
+def test_runaway_restarts_from_the_checkpoint_with_a_smaller_time_step(tiny_run, tmp_path,
+                                                                       monkeypatch):
+    cfg, root, stats0 = tiny_run
+    monkeypatch.setattr(sb.ShearRun, "run", _exploding_run(sb.ShearRun.run, 1))
+    lines = []
+    stats = sb.run_shear(cfg, tmp_path / "r", progress=False, log=lines.append,
+                         specimen_folder=root / "a")
+    assert any("continuing with dt" in ln for ln in lines)
+    assert stats["run"]["dt"] == pytest.approx(sb.DT_RETRY_FACTOR * stats0["run"]["dt"], rel=1e-12)
+    assert (tmp_path / "r" / "failed_state.npz").exists()
+    assert stats["results"]["u_x"] >= cfg.u_max - 1e-9
+
+
 def test_runaway_keeps_the_last_good_checkpoint_and_saves_the_state_in_the_folder(
         tiny_run, tmp_path, monkeypatch):
     """A runaway body must not overwrite the good checkpoint with the bad state."""
     from dem.system import SimulationError
 
     cfg, root, _ = tiny_run
-    real_run = sb.ShearRun.run
-
-    def run_then_explode(self, history, checkpoint_cb=None, **kw):
-        s = self.sp.system
-        s.run(20)
-        checkpoint_cb()                      # a good checkpoint at this step
-        self.good_step = s.step
-        s.B.v[0] = 1e3 * s.S.vmax            # a body far beyond 0.1 r_min/dt
-        s.run(50)
-
-    monkeypatch.setattr(sb.ShearRun, "run", run_then_explode)
+    monkeypatch.setattr(sb.ShearRun, "run", _exploding_run(sb.ShearRun.run, 99))
     folder = tmp_path / "boom"
     with pytest.raises(SimulationError, match="is kept") as err:
         sb.run_shear(cfg, folder, progress=False, log=lambda *a: None, specimen_folder=root / "a")
-    monkeypatch.setattr(sb.ShearRun, "run", real_run)
+    assert f"after {sb.MAX_DT_RETRIES} restart(s)" in str(err.value)
     ck = json.loads((folder / "checkpoint.json").read_text())
-    assert "dt_safety" in str(err.value)
     assert (folder / "failed_state.npz").exists()
     good = System.load(folder / "checkpoint.npz", threads=1)
     assert good.step == ck["step"]

@@ -441,6 +441,15 @@ class System:
         self._ensure_ready()
         return self.S.dt
 
+    def set_time_step(self, dt: float) -> None:
+        """Change the time step (s) of a running system; 0 < dt <= the critical estimate."""
+        self._ensure_ready()
+        dtp = self.critical_time_step()
+        if not (math.isfinite(dt) and 0 < dt <= dtp * (1 + 1e-12)):
+            raise ValueError(f"time step dt = {dt:.4g} s must be in (0, {dtp:.4g}] s (P-wave estimate)")
+        self._dt_user = float(dt)
+        self.S = self.S._replace(dt=float(dt), vmax=0.1 * float(self.M.rad.min()) / float(dt))
+
     def critical_time_step(self) -> float:
         """P-wave time-step estimate dt_p (s), YADE's PWaveTimeStep.
 

@@ -672,6 +672,11 @@ def _saw_profile(cfg: ShearBoxConfig):
 
 
 # ============================================================================ run folder
+#: a runaway body sends the run back to its last checkpoint with dt times this factor
+DT_RETRY_FACTOR = 0.7
+MAX_DT_RETRIES = 2
+
+
 def run_shear(cfg: ShearBoxConfig, folder, resume: bool = False, log=print, progress: bool = True,
               specimen_folder=None) -> dict:
     """Prepare (or load) the specimen, shear it and write the run folder; returns stats.
@@ -704,7 +709,7 @@ def run_shear(cfg: ShearBoxConfig, folder, resume: bool = False, log=print, prog
     atomic_write_json(cfg_path, resolved_config(cfg, config=cfg.to_dict()))
     ckpt = os.path.join(folder, "checkpoint.npz")
     t_start = time.time()
-    if resume and os.path.exists(ckpt):
+    def from_checkpoint():
         meta = read_json(os.path.join(folder, "checkpoint.json"))
         sp = load_specimen(folder, cfg, name="checkpoint", meta=meta["specimen"])
         run = ShearRun(sp, folder, log, progress)
@@ -712,6 +717,10 @@ def run_shear(cfg: ShearBoxConfig, folder, resume: bool = False, log=print, prog
         run.X0 = np.asarray(meta["X0"])
         history = History.resume(os.path.join(folder, "history.csv"), sp.system.step,
                                  columns=HISTORY_COLUMNS)
+        return sp, run, history
+
+    if resume and os.path.exists(ckpt):
+        sp, run, history = from_checkpoint()
         log(f"resuming {folder} at u_x = {run.u_x() * 1e3:.3f} mm (step {sp.system.step})")
     else:
         src = specimen_folder or folder
@@ -747,24 +756,42 @@ def run_shear(cfg: ShearBoxConfig, folder, resume: bool = False, log=print, prog
                           {"u_x": run.u_x(), "step": s.step, "stage": "shear"})
 
     bar = _ProgressBar(cfg, enabled=progress)
-    try:
-        run.run(history, checkpoint_cb=checkpoint, snapshot_cb=snapshot, progress_bar=bar.update)
-    except KeyboardInterrupt:
-        checkpoint()
-        bar.close()
-        history.close()
-        raise
-    except SimulationError as exc:
-        # keep the last good checkpoint (the state now is the runaway one; the engine wrote
-        # its last good chunk to failed_state.npz in the case folder for inspection)
-        bar.close()
-        history.close()
-        ck = read_json(os.path.join(folder, "checkpoint.json")) if os.path.exists(
-            os.path.join(folder, "checkpoint.json")) else None
-        where = (f"the checkpoint at step {ck['step']} is kept" if ck else "no checkpoint was written yet")
-        raise SimulationError(f"{exc}; {where}. A smaller time step usually cures this: rerun in a "
-                              f"new folder with --set dt_safety={0.7 * cfg.dt_safety:.2g}",
-                              exc.step, exc.path) from exc
+    retries = 0
+    while True:
+        try:
+            run.run(history, checkpoint_cb=checkpoint, snapshot_cb=snapshot, progress_bar=bar.update)
+            break
+        except KeyboardInterrupt:
+            checkpoint()
+            bar.close()
+            history.close()
+            raise
+        except SimulationError as exc:
+            # the state now is the runaway one: never checkpoint it.  The engine wrote its
+            # last good chunk to failed_state.npz; go back to the last good checkpoint and
+            # continue with a smaller time step (recorded in the run state), twice at most.
+            history.close()
+            have_ckpt = os.path.exists(os.path.join(folder, "checkpoint.json"))
+            if have_ckpt and retries < MAX_DT_RETRIES:
+                retries += 1
+                sp, run, history = from_checkpoint()
+                s = sp.system
+                s.fail_path = os.path.join(folder, "failed_state.npz")
+                pvd_entries[:] = list(run.state.get("pvd", []))
+                dt_new = DT_RETRY_FACTOR * s.dt
+                s.set_time_step(dt_new)
+                run.state.setdefault("dt_changes", []).append(
+                    {"step": int(s.step), "dt": dt_new, "reason": str(exc).split(";")[0]})
+                log(f"  {str(exc).split(';')[0]}; back to the checkpoint at step {s.step} "
+                    f"(u_x = {run.u_x() * 1e3:.3f} mm), continuing with dt = {dt_new:.4g} s")
+                continue
+            bar.close()
+            ck = read_json(os.path.join(folder, "checkpoint.json")) if have_ckpt else None
+            where = (f"the checkpoint at step {ck['step']} is kept" if ck
+                     else "no checkpoint was written yet")
+            raise SimulationError(f"{exc}; {where} (after {retries} restart(s) with a smaller "
+                                  f"time step). Rerun in a new folder with a smaller "
+                                  f"--set dt_safety (now {cfg.dt_safety:g})", exc.step, exc.path) from exc
     bar.close()
     history.close()
     snapshot(run.state["snap_index"])
