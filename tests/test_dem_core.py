@@ -427,3 +427,22 @@ def test_save_load_continues_identically(tmp_path):
     b.run(500)
     for name in ("x", "v", "w", "q", "theta"):
         assert np.array_equal(getattr(a.B, name), getattr(b.B, name))
+
+
+def test_threading_layer_prefers_openmp_over_tbb():
+    """TBB (picked by numba whenever libtbb is installed) made 2-thread runs of small systems
+    ~80x slower on the 2-core machine; dem.kernels puts OpenMP first."""
+    import os
+
+    import numba
+
+    if "NUMBA_THREADING_LAYER" in os.environ or "NUMBA_THREADING_LAYER_PRIORITY" in os.environ:
+        pytest.skip("threading layer chosen by the user")
+    s = _random_run(2)
+    assert s.step == 2000
+    layer = numba.threading_layer()
+    try:
+        from numba.np.ufunc import omppool  # noqa: F401
+    except ImportError:
+        pytest.skip(f"OpenMP layer not available here (running on {layer})")
+    assert layer == "omp"

@@ -43,5 +43,12 @@ def _cache_dir() -> str:
 
 numba.config.CACHE_DIR = _cache_dir()
 
+# Threading layer: OpenMP first.  Numba prefers TBB whenever libtbb is loadable (e.g. once
+# Debian's yade package pulls in libtbb12), and TBB's per-launch cost made a 120-sphere
+# 2-thread run 78x slower here (3.9 s against 0.05 s for 5000 steps).  NUMBA_THREADING_LAYER
+# or NUMBA_THREADING_LAYER_PRIORITY set by the user still win.
+if "NUMBA_THREADING_LAYER" not in os.environ and "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
+    numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
+
 JIT = dict(cache=True, fastmath=False, nogil=True, error_model="numpy")
 JIT_PAR = dict(JIT, parallel=True)
