@@ -448,7 +448,7 @@ class System:
         if not (math.isfinite(dt) and 0 < dt <= dtp * (1 + 1e-12)):
             raise ValueError(f"time step dt = {dt:.4g} s must be in (0, {dtp:.4g}] s (P-wave estimate)")
         self._dt_user = float(dt)
-        self.S = self.S._replace(dt=float(dt), vmax=0.1 * float(self.M.rad.min()) / float(dt))
+        self.S = self.S._replace(dt=float(dt), vmax=_runaway_speed(float(self.M.rad.min()), dt))
 
     def critical_time_step(self) -> float:
         """P-wave time-step estimate dt_p (s), YADE's PWaveTimeStep.
@@ -551,7 +551,7 @@ class System:
             if L > 0 and L < 2.0 * (2.0 * r_max + skin):
                 raise ValueError(f"periodic length {'xyz'[d]} = {L:.4g} m is too short: it must "
                                  f"exceed 2 (2 r_max + skin) = {2 * (2 * r_max + skin):.4g} m")
-        vmax = 0.1 * r_min / dt
+        vmax = _runaway_speed(r_min, dt)
         self.S = Scalars(float(skin), float(dt), self.period.copy(), self.gravity.copy(),
                          self.damping, self.mass_scale, float(vmax), bool(self._spheres_only))
         nch = self.threads
@@ -942,6 +942,11 @@ class System:
 
 
 # ---------------------------------------------------------------------- helpers
+def _runaway_speed(r_min: float, dt: float) -> float:
+    """A body faster than this (0.1 r_min per step) stops the run as a runaway."""
+    return 0.1 * r_min / float(dt)
+
+
 def random_quaternions(n, rng) -> np.ndarray:
     """n uniformly distributed unit quaternions (Shoemake 1992)."""
     u1, u2, u3 = rng.random((3, n))

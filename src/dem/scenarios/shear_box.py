@@ -735,7 +735,8 @@ def run_shear(cfg: ShearBoxConfig, folder, resume: bool = False, log=print, prog
         run.start()
         history = History(os.path.join(folder, "history.csv"), HISTORY_COLUMNS)
     s = sp.system
-    s.fail_path = os.path.join(folder, "failed_state.npz")
+    fail_path = os.path.join(folder, "failed_state.npz")
+    s.fail_path = fail_path
     pvd_entries = list(run.state.get("pvd", []))
 
     def snapshot(k):
@@ -774,15 +775,16 @@ def run_shear(cfg: ShearBoxConfig, folder, resume: bool = False, log=print, prog
             have_ckpt = os.path.exists(os.path.join(folder, "checkpoint.json"))
             if have_ckpt and retries < MAX_DT_RETRIES:
                 retries += 1
+                reason = str(exc).split(";")[0]
                 sp, run, history = from_checkpoint()
                 s = sp.system
-                s.fail_path = os.path.join(folder, "failed_state.npz")
+                s.fail_path = fail_path
                 pvd_entries[:] = list(run.state.get("pvd", []))
                 dt_new = DT_RETRY_FACTOR * s.dt
                 s.set_time_step(dt_new)
                 run.state.setdefault("dt_changes", []).append(
-                    {"step": int(s.step), "dt": dt_new, "reason": str(exc).split(";")[0]})
-                log(f"  {str(exc).split(';')[0]}; back to the checkpoint at step {s.step} "
+                    {"step": int(s.step), "dt": dt_new, "reason": reason})
+                log(f"  {reason}; back to the checkpoint at step {s.step} "
                     f"(u_x = {run.u_x() * 1e3:.3f} mm), continuing with dt = {dt_new:.4g} s")
                 continue
             bar.close()
