@@ -122,6 +122,25 @@ def test_tiny_run_folder_and_stats_contract(tiny_run):
     assert abs(r["sigma_n_err_res"]) < 0.3  # tiny shears fast (I = 1e-2): the servo lags the dilation
 
 
+def test_history_rows_end_without_a_sliver_and_I_max_skips_old_slivers(tiny_run):
+    """The last row used to span the few dozen steps left over (62 of 4889 steps in the
+    spheres quick runs), where rattling read I 1.7x too high; now every row spans at
+    least half a nominal interval and at most 1.5 of them."""
+    from dem.io import read_history
+
+    cfg, root, _ = tiny_run
+    h = read_history(root / "a" / "history.csv")
+    ds = np.diff(np.asarray(h["step"], float))
+    nominal = np.median(ds)
+    assert ds.min() >= 0.5 * nominal and ds.max() <= 1.5 * nominal + 1
+    assert sb.chunk_steps(10_000, 4889) == 4889
+    assert sb.chunk_steps(4889 + 62, 4889) == 4951  # the sliver joins the last row
+    assert sb.chunk_steps(3, 4889) == 3
+    steps = [0, 100, 200, 300, 400, 402]
+    assert sb.max_zone_inertial_number(steps, [np.nan, 7e-4, 8e-4, 7.5e-4, 8e-4, 1.4e-3]) == 8e-4
+    assert sb.max_zone_inertial_number(steps[:5], [np.nan, 7e-4, 9e-4, 7.5e-4, 8e-4]) == 9e-4
+
+
 def test_resume_after_interruption_matches_uninterrupted_run(tiny_run):
     cfg, root, stats = tiny_run
     b = root / "b"

@@ -592,7 +592,7 @@ class ShearRun:
             u = self.u_x()
             if u >= cfg.u_max - 1e-12:
                 break
-            n = min(hist_steps, int(math.ceil((cfg.u_max - u) / (v * s.dt))))
+            n = chunk_steps(int(math.ceil((cfg.u_max - u) / (v * s.dt))), hist_steps)
             t_chunk = time.time()
             s.run(max(n, 1))
             u = self.u_x()
@@ -657,6 +657,28 @@ class ShearRun:
                 "t_s": t_s, "t_s_min": t_s_min, "slip_u": slip, "B": B,
                 "omega_interface": omega, "A": A,
                 "n_interface": int(len(gset))}
+
+
+def chunk_steps(remaining: int, hist_steps: int) -> int:
+    """Steps until the next history row: ``hist_steps``, or all that remain when they are
+    fewer than 1.5 ``hist_steps`` (no sliver row at the end: over a few dozen steps grain
+    rattling, not the shear rate, sets the velocities, and I read up to 1.7x too high)."""
+    if remaining < 1.5 * hist_steps:
+        return max(int(remaining), 1)
+    return int(hist_steps)
+
+
+def max_zone_inertial_number(step, inertial_number) -> float:
+    """Largest measured I over the history rows that span at least half the median row
+    interval (rows of earlier versions that ended on a sliver of steps are left out)."""
+    I = np.asarray(inertial_number, float)
+    if I.size == 0 or not np.isfinite(I).any():
+        return float("nan")
+    ds = np.diff(np.asarray(step, float), prepend=np.nan)
+    ok = np.isfinite(I)
+    if np.isfinite(ds).sum() >= 3:
+        ok &= ~(ds < 0.5 * np.nanmedian(ds))
+    return float(np.nanmax(I[ok])) if ok.any() else float("nan")
 
 
 def _saw_profile(cfg: ShearBoxConfig):
@@ -879,7 +901,7 @@ def _finish(run: ShearRun, folder, wall_s: float) -> dict:
         comp = measure.paper_stress_components(sig)
         cols.update({k: comp[k] for k in ("sigma11", "sigma22", "sigma12", "sigma21")})
     write_profiles_csv(os.path.join(folder, "profiles.csv"), cols)
-    I_max = float(np.nanmax(h["inertial_number"])) if len(h["inertial_number"]) else float("nan")
+    I_max = max_zone_inertial_number(h["step"], h["inertial_number"])
     peak = getattr(pr, "peak", None)
     stats = {
         "schema": "dembc.interface_stats", "schema_version": STATS_SCHEMA,
