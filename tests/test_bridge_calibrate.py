@@ -90,17 +90,44 @@ TRUE = Material(G=30e6, nu=0.25, phi0_deg=30.0, phip_deg=60.0, phir_deg=45.0, ga
 # ---------------------------------------------------------------------- measures
 def test_linear_elastic_E_nu_exact_on_uneven_rows():
     h = linear_elastic(E=80e6, nu=0.25)
-    el = T.elastic_constants(h.eps1, h.eps_v, h.sigma1, h.sigma3)
-    for k, ref in (("E", 80e6), ("E_tangent", 80e6), ("nu", 0.25), ("nu_tangent", 0.25)):
-        assert el[k] == pytest.approx(ref, rel=1e-9), k
+    for eps_E in (1e-3, None):  # fixed 0.1 % and E50
+        el = T.elastic_constants(h.eps1, h.eps_v, h.sigma1, h.sigma3, eps_E)
+        for k, ref in (("E", 80e6), ("E_tangent", 80e6), ("nu", 0.25), ("nu_tangent", 0.25)):
+            assert el[k] == pytest.approx(ref, rel=1e-9), k
     # a curved elastic branch q = E e + k e^2: the quadratic fit gives the tangent exactly,
     # the 0.1 % secant is E + k eps_E
     e = np.linspace(0, 2e-3, 41)
     k = -1e10
-    el = T.elastic_constants(e, -0.5 * e, 1e5 + 80e6 * e + k * e * e, np.full(e.size, 1e5))
+    el = T.elastic_constants(e, -0.5 * e, 1e5 + 80e6 * e + k * e * e, np.full(e.size, 1e5), 1e-3)
     assert el["E_tangent"] == pytest.approx(80e6, rel=1e-9)
     assert el["E"] == pytest.approx(80e6 + k * 1e-3, rel=1e-9)
     assert el["nu"] == pytest.approx(0.25, rel=1e-9)
+
+
+def test_E50_is_the_secant_to_half_the_peak_and_ignores_start_up_steps():
+    """Hyperbola q = E e/(1 + E e/q_u) to e_max: q_max = q(e_max), and q = q_max/2 at
+    e50 = e_max/(2 + E e_max/q_u), so E50 = q_max/(2 e50).  A DEM-like start (the platen's
+    stress wave: q holds at 0.3 E e_w from e_w = 0.02 % to 0.12 %, then catches up) spoils
+    the 0.1 % secant (-94 %) and leaves E50 unchanged."""
+    E, qu, emax = 80e6, 1.2e6, 0.03
+    e = np.linspace(0, emax, 3001)
+    q = E * e / (1 + E * e / qu)
+    e50 = emax / (2 + E * emax / qu)
+    assert T.strain_at_half_peak(e, 1e5 + q, np.full(e.size, 1e5)) == pytest.approx(e50, rel=1e-6)
+    el = T.elastic_constants(e, -0.4 * e, 1e5 + q, np.full(e.size, 1e5))
+    q50 = E * emax / (1 + E * emax / qu) / 2
+    assert el["E"] == pytest.approx(q50 / e50, rel=1e-6) and el["eps_E"] == pytest.approx(e50, rel=1e-6)
+    assert el["nu"] == pytest.approx(0.3, rel=1e-9)
+    qw = q.copy()
+    step = (e > 2e-4) & (e < 1.2e-3)
+    qw[step] = 0.3 * E * 2e-4
+    ref = T.elastic_constants(e, -0.4 * e, 1e5 + q, np.full(e.size, 1e5), 1e-3)["E"]
+    bad = T.elastic_constants(e, -0.4 * e, 1e5 + qw, np.full(e.size, 1e5), 1e-3)["E"]
+    assert bad / ref - 1 < -0.9
+    assert T.elastic_constants(e, -0.4 * e, 1e5 + qw, np.full(e.size, 1e5))["E"] == \
+        pytest.approx(el["E"], rel=1e-9)
+    with pytest.raises(ValueError, match="never rises"):
+        T.strain_at_half_peak(e, np.full(e.size, 1e5), np.full(e.size, 1e5))
 
 
 def test_nu_sign_convention_with_finite_volume():
@@ -109,7 +136,7 @@ def test_nu_sign_convention_with_finite_volume():
     nu, E = 0.25, 80e6
     e = np.linspace(0, 1e-3, 21)
     ev = (1 - e) * (1 + nu * e) ** 2 - 1
-    el = T.elastic_constants(e, ev, 1e5 + E * e, np.full(e.size, 1e5))
+    el = T.elastic_constants(e, ev, 1e5 + E * e, np.full(e.size, 1e5), 1e-3)
     assert el["nu"] == pytest.approx(nu - (2 * nu - nu * nu) * 1e-3 / 2, abs=2e-6)
     assert el["nu_tangent"] == pytest.approx(nu, abs=1e-6)
     # lateral bulging is a positive nu; a contracting specimen (eps_v < 0) has nu < 1/2
@@ -183,7 +210,7 @@ def test_fit_recovers_known_material():
     window mean 30.579 deg (softening not quite over at 15 %), 0.011 deg, which biases the
     angles by < 0.01 deg and the strains by < 0.2 % (measured 0.005 deg, 0.08 %)."""
     h = element_test(TRUE, 2e5, 0.2)
-    f = fit_curve(h, 2e5)
+    f = fit_curve(h, 2e5, eps_E=1e-3)  # the element is elastic over 0.1 %: E, nu exact
     m = f.material
     assert m.G == pytest.approx(TRUE.G, rel=1e-9) and m.nu == pytest.approx(TRUE.nu, rel=1e-9)
     got, ref = _params(m), _params(TRUE)
@@ -199,7 +226,7 @@ def test_fit_recovers_dilatancy_cap():
     """A material with psi_max = 20 deg: the cap is found from the DEM psi (brentq) and the
     friction refitted."""
     true = dataclasses.replace(TRUE, psi_max_deg=20.0)
-    f = fit_curve(element_test(true, 2e5, 0.2), 2e5, dilatancy="cap")
+    f = fit_curve(element_test(true, 2e5, 0.2), 2e5, dilatancy="cap", eps_E=1e-3)
     assert f.psi_cap_active and f.material.psi_max_deg == pytest.approx(20.0, abs=0.05)
     assert abs(f.fe.psi_deg - f.dem.psi_deg) < 0.02
     assert np.all(np.abs(_params(f.material)[:3] - _params(true)[:3]) < 0.02)
@@ -233,7 +260,7 @@ def test_unreachable_triaxial_peak_is_reported(tmp_path):
     """phi_max = 44 deg > 42.22 deg cannot be met in triaxial compression: check() names it."""
     folder = T.write_run(tmp_path / "sc50k", hyperbolic(s3=5e4, phi_max=44.0, E=40e6),
                          {**CONFIG, "sigma_c": 5e4})
-    cal = calibrate_runs([T.read_run(folder)], 1e5)
+    cal = calibrate_runs([T.read_run(folder)], 1e5, eps_E=1e-3)
     f = cal.fits[0]
     assert f.fe.phi_max_deg == pytest.approx(PHI_TX_MAX_DEG, abs=0.05)
     with pytest.raises(ValueError, match="cannot exceed 42.22 deg"):

@@ -74,3 +74,31 @@ def test_unknown_model_flag_is_rejected(capsys):
     with pytest.raises(SystemExit) as e:
         main(["triax", "--model", "discs", "-o", "x"])
     assert e.value.code == 2
+
+
+def test_finished_run_with_old_measures_is_remeasured_from_its_history(tmp_path):
+    """A stats.json of the 0.1 %-secant era (no measures_version) is rewritten with E50
+    on the next `dembc triax` pass; the old block is kept as previous_results."""
+    import json
+
+    from bridge import triax as T
+    from bridge.commands.triax import MEASURES_VERSION, remeasure
+
+    e = np.linspace(0, 0.2, 401)
+    E, qu = 80e6, 9e5
+    q = E * e / (1 + E * e / qu)
+    h = T.TriaxHistory(eps1=e, eps_v=-0.4 * e, sigma1=2e5 + q, sigma3=np.full(e.size, 2e5))
+    old = {**T.measure(h, eps_E=1e-3).results(), "E": 1.0}
+    f = T.write_run(tmp_path / "sc200k", h, {"model": "clumps", "sigma_c": 2e5, "e0": 0.53,
+                                             "d50": 5e-3}, old)
+    st = remeasure(str(f), log=lambda *a: None)
+    e50 = 0.2 / (2 + E * 0.2 / qu)
+    assert st["results"]["E"] == pytest.approx(0.5 * q[-1] / e50, rel=1e-3)
+    assert st["results"]["measures_version"] == MEASURES_VERSION
+    assert st["previous_results"]["E"] == 1.0
+    disk = json.loads((f / "stats.json").read_text())
+    assert disk["results"] == st["results"]
+    T.read_run(f)  # still satisfies the contract
+    mtime = (f / "stats.json").stat().st_mtime_ns
+    remeasure(str(f), log=lambda *a: None)  # current measures: left alone
+    assert (f / "stats.json").stat().st_mtime_ns == mtime

@@ -5,8 +5,8 @@ The "sand" model of :mod:`cosserat.material` is fitted to DEM triaxial curves
 material point, the return mapping of :func:`cosserat.plasticity.return_map`, axial strain
 driven and the lateral stress held (:func:`element_test`).
 
-* elastic: ``G = E/(2(1 + nu))`` and ``nu`` from the DEM's first 0.1 % of axial strain
-  (secant by default, or the initial tangent);
+* elastic: ``G = E/(2(1 + nu))`` and ``nu`` from the DEM curve up to half the peak deviator
+  (E50 and nu50, secant by default, or the initial tangent; ``eps_E`` fixes the range);
 * friction law: ``phi0, phip, phir (= phicv), gamma_p, gamma_r`` by
   :func:`scipy.optimize.least_squares` on the mobilized-friction curve at the DEM's eps1 values,
   plus the peak and residual angles as two extra residuals;
@@ -251,12 +251,12 @@ def _material(base, G, nu, x, psi_max_deg, e0):
 def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
               nu: float | None = None, base=None, mode: str = "triaxial",
               dilatancy: str = "cap", elastic: str = "secant", window: int = 1,
-              res_from: float = RES_FROM, eps_E: float = EPS_ELASTIC, e0: float | None = None,
+              res_from: float = RES_FROM, eps_E: float | None = EPS_ELASTIC, e0: float | None = None,
               key_weight: float = 2.0, peak_weight: float = 1.0, residual_weight: float = 1.0,
               label: str = "curve", model: str = "-", max_step: float = MAX_STEP) -> RunFit:
     """Fit the "sand" law to one triaxial curve (compression positive, Pa).
 
-    ``E``, ``nu`` default to the curve's own 0.1 % secant (or tangent, ``elastic``) values.
+    ``E``, ``nu`` default to the curve's own E50 secant (or tangent, ``elastic``) values.
     Residuals [deg]: ``(phi_fe - phi_dem)/sqrt(N)`` at the N DEM rows;
     ``key_weight * (phi_max_fe - phi_max_dem)`` and ``key_weight * (phi_res_fe - phi_res_dem)``;
     ``peak_weight * (soft-max peak location difference)/0.01``; ``residual_weight *
@@ -279,9 +279,9 @@ def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
     if E is None:
         E, nu = (dem.E, dem.nu) if elastic == "secant" else (dem.E_tangent, dem.nu_tangent)
     if not (math.isfinite(E) and E > 0):
-        raise ValueError(f"{label}: E = {E:g} Pa from the first {eps_E:g} of eps1 must be > 0")
+        raise ValueError(f"{label}: E = {E:g} Pa from the first {dem.eps_E:.3g} of eps1 must be > 0")
     if not (math.isfinite(nu) and -1 < nu < 0.5):
-        raise ValueError(f"{label}: nu = {nu:.3f} from the first {eps_E:g} of eps1 is outside "
+        raise ValueError(f"{label}: nu = {nu:.3f} from the first {dem.eps_E:.3g} of eps1 is outside "
                          "(-1, 0.5) (dilating already?); try --elastic tangent or a smaller "
                          "--eps-elastic")
     G = E / (2.0 * (1.0 + nu))

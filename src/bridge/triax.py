@@ -21,9 +21,17 @@ Measures (pure numpy; the DEM triaxial scenario uses the same functions):
 * residual ``phi_res`` = mean of phi over the rows with ``eps1 >= res_from`` (default 0.15);
 * dilatancy ``sin psi = r/(2 + r)``, ``r = max d eps_v/d eps1`` (the maximum dilation rate,
   ``eps_v`` dilation positive): this is ``eps_v_dot+ / (2 eps1_dot + eps_v_dot+)``;
-* elastic constants over ``0 <= eps1 - eps1[0] <= eps_E`` (default 1e-3 = 0.1 %):
-  ``E = d(sigma1 - sigma3)/d eps1`` and ``nu = (1 + d eps_v/d eps1)/2``, each as the 0.1 %
-  secant and as the initial tangent (slope at the first row of a quadratic least-squares fit).
+* elastic constants over ``0 <= eps1 - eps1[0] <= eps_E``:
+  ``E = d(sigma1 - sigma3)/d eps1`` and ``nu = (1 + d eps_v/d eps1)/2``, each as the secant
+  over the range and as the initial tangent (slope at the first row of a quadratic
+  least-squares fit).  By default (``eps_E = None``) the range ends where the deviator first
+  reaches half its peak: the geotechnical **E50** and nu50.  A fixed range such as 0.1 %
+  is not quasi-static in the DEM: the platen starts at full speed, and a stress wave needs
+  ``2 L eps1_dot / c`` of axial strain for one round trip of the specimen (about 0.07 % in the
+  5 cm quick cube and 0.14 % in the paper's 10 cm cube at I = 1e-3), so over the first 0.1 %
+  the deviator climbs in steps and the 0.1 % secant read E_c/3 as -80 % (quick) and -34 %
+  (paper size) where E50 reads -61 % and -58 % (the paper: -60 %).  E50 is reached at
+  eps1 = 0.4-1.6 %, 3-20 round trips.
 
 Derivation of nu (small strains): with the lateral strain ``eps3`` (compression positive; the
 specimen bulges, ``eps3 < 0``) the volume change is ``dV/V0 = -(eps1 + 2 eps3)``, so
@@ -31,7 +39,7 @@ specimen bulges, ``eps3 < 0``) the volume change is ``dV/V0 = -(eps1 + 2 eps3)``
 ``nu = -d eps3/d eps1 = (1 + d eps_v/d eps1)/2``.  Check: linear elasticity at constant
 sigma3 gives ``eps_v = -(1 - 2 nu) eps1`` and the formula returns nu.  (The DEM's
 ``eps_v = dV/V0`` with ``V = H W D`` differs from the linear form by O(eps1) relative, i.e.
-< 0.1 % of nu over the 0.1 % range.)
+about eps1/2 relative: < 1 % of nu over the E50 range of 0.4-1.6 %.)
 """
 from __future__ import annotations
 
@@ -49,12 +57,12 @@ SCHEMA = "dembc.triax_stats"
 SCHEMA_VERSION = 1
 MODELS = ("clumps", "spheres")
 COLUMNS = ("eps1", "eps_v", "sigma1", "sigma3")
-#: fewest history rows accepted (peak, residual window and the 0.1 % range need points)
+#: fewest history rows accepted (peak, residual window and the elastic range need points)
 MIN_ROWS = 10
 
 #: default start of the residual window (eps1 >= 15 %) and range of the elastic constants
 RES_FROM = 0.15
-EPS_ELASTIC = 1e-3
+EPS_ELASTIC = None   #: None: E50 (the secant to half the peak deviator)
 
 
 class TriaxError(ValueError):
@@ -83,8 +91,8 @@ class TriaxHistory:
 @dataclass(frozen=True)
 class TriaxMeasures:
     """The derived triaxial parameters of one curve (dem.md §6.2)."""
-    E: float                #: 0.1 %-secant Young's modulus [Pa]
-    nu: float               #: 0.1 %-secant Poisson's ratio
+    E: float                #: secant Young's modulus over [0, eps_E] (E50 by default) [Pa]
+    nu: float               #: secant Poisson's ratio over the same range
     E_tangent: float        #: initial tangent [Pa]
     nu_tangent: float
     phi_max_deg: float      #: peak mobilized friction [deg]
@@ -94,7 +102,7 @@ class TriaxMeasures:
     eps1_psi: float         #: eps1 where the dilation rate is largest
     dilation_rate_max: float  #: max d eps_v / d eps1
     res_from: float
-    eps_E: float
+    eps_E: float            #: axial strain range of E, nu (for E50: where q = q_peak/2)
     window: int
 
     def as_dict(self) -> dict:
@@ -106,7 +114,7 @@ class TriaxMeasures:
         return {"E": self.E, "nu": self.nu, "phi_max_deg": self.phi_max_deg,
                 "eps1_peak": self.eps1_peak, "psi_deg": self.psi_deg,
                 "phi_res_deg": self.phi_res_deg, "E_tangent": self.E_tangent,
-                "nu_tangent": self.nu_tangent, "eps1_psi": self.eps1_psi}
+                "nu_tangent": self.nu_tangent, "eps1_psi": self.eps1_psi, "eps_E": self.eps_E}
 
 
 @dataclass(frozen=True)
@@ -202,8 +210,23 @@ def dilatancy(eps1, eps_v, window: int = 1) -> tuple[float, float, float]:
     return float(np.degrees(np.arcsin(sin_psi_from_rate(r[i])))), float(np.asarray(eps1)[i]), float(r[i])
 
 
-def elastic_constants(eps1, eps_v, sigma1, sigma3, eps_E: float = EPS_ELASTIC) -> dict:
-    """E [Pa] and nu over the first ``eps_E`` of axial strain (from the first row).
+def strain_at_half_peak(eps1, sigma1, sigma3) -> float:
+    """Axial strain (from the first row) where ``q - q[0]`` first reaches half its maximum,
+    interpolated linearly between rows: the range of E50."""
+    x = np.asarray(eps1, float) - float(np.asarray(eps1, float)[0])
+    dq = np.asarray(sigma1, float) - np.asarray(sigma3, float)
+    dq = dq - dq[0]
+    half = 0.5 * float(np.max(dq))
+    if not half > 0:
+        raise ValueError("the deviator sigma1 - sigma3 never rises above its first value; "
+                         "no E50 (is the history compression positive?)")
+    i = int(np.argmax(dq >= half))
+    return float(np.interp(half, [dq[i - 1], dq[i]], [x[i - 1], x[i]]))
+
+
+def elastic_constants(eps1, eps_v, sigma1, sigma3, eps_E: float | None = EPS_ELASTIC) -> dict:
+    """E [Pa] and nu over the first ``eps_E`` of axial strain (from the first row); ``None``:
+    up to half the peak deviator (E50, nu50).
 
     Returns ``{"E", "nu"}`` (secants: differences between the first row and the value
     interpolated at ``eps1[0] + eps_E``) and ``{"E_tangent", "nu_tangent"}`` (slopes at the first
@@ -214,6 +237,8 @@ def elastic_constants(eps1, eps_v, sigma1, sigma3, eps_E: float = EPS_ELASTIC) -
     x = e1 - e1[0]
     q = np.asarray(sigma1, float) - np.asarray(sigma3, float)
     ev = np.asarray(eps_v, float)
+    if eps_E is None:
+        eps_E = strain_at_half_peak(e1, sigma1, sigma3)
     if not eps_E > 0:
         raise ValueError(f"eps_E = {eps_E} must be > 0")
     if x[-1] < eps_E:
@@ -232,11 +257,11 @@ def elastic_constants(eps1, eps_v, sigma1, sigma3, eps_E: float = EPS_ELASTIC) -
     dq = np.polynomial.polynomial.polyfit(t, q[sel] - q[0], deg)[1] / eps_E
     dv = np.polynomial.polynomial.polyfit(t, ev[sel] - ev[0], deg)[1] / eps_E
     return {"E": qE / eps_E, "nu": 0.5 * (1.0 + vE / eps_E),
-            "E_tangent": float(dq), "nu_tangent": float(0.5 * (1.0 + dv))}
+            "E_tangent": float(dq), "nu_tangent": float(0.5 * (1.0 + dv)), "eps_E": float(eps_E)}
 
 
 def measure(history: TriaxHistory, *, window: int = 1, res_from: float = RES_FROM,
-            eps_E: float = EPS_ELASTIC) -> TriaxMeasures:
+            eps_E: float | None = EPS_ELASTIC) -> TriaxMeasures:
     """All measures of one curve; ``window`` smooths the peak and the dilation rate."""
     h = history
     ph = mobilized_friction_deg(h.sigma1, h.sigma3)
@@ -247,7 +272,7 @@ def measure(history: TriaxHistory, *, window: int = 1, res_from: float = RES_FRO
                          nu_tangent=el["nu_tangent"], phi_max_deg=pmax, eps1_peak=epk,
                          phi_res_deg=residual_friction(h.eps1, ph, res_from), psi_deg=psi,
                          eps1_psi=e_psi, dilation_rate_max=rmax, res_from=float(res_from),
-                         eps_E=float(eps_E), window=int(window))
+                         eps_E=float(el["eps_E"]), window=int(window))
 
 
 # ---------------------------------------------------------------------- reading

@@ -46,9 +46,11 @@ def add_arguments(parser) -> None:
                         help="cap: Rowe, capped so that the element psi does not exceed the DEM's "
                              "(default); rowe: Rowe with phi_cv = phi_r only")
     parser.add_argument("--elastic", default="secant", choices=("secant", "tangent"),
-                        help="E and nu: the 0.1 %% secant (default) or the initial tangent")
-    parser.add_argument("--eps-elastic", type=float, default=1e-3, metavar="EPS",
-                        help="axial strain range of E and nu (default 1e-3 = 0.1 %%)")
+                        help="E and nu: the secant over the elastic range (default) or the "
+                             "initial tangent")
+    parser.add_argument("--eps-elastic", type=float, default=None, metavar="EPS",
+                        help="axial strain range of E and nu (default: up to half the peak "
+                             "deviator, E50)")
     parser.add_argument("--res-from", type=float, default=0.15, metavar="EPS",
                         help="residual window eps1 >= EPS (default 0.15)")
     parser.add_argument("--smooth", type=int, default=1, metavar="N",
@@ -69,7 +71,8 @@ def run(args) -> int:
 
     if not (math.isfinite(args.sigma_ref) and args.sigma_ref > 0):
         raise ValueError(f"--sigma-ref {args.sigma_ref:g}: must be a positive stress in Pa")
-    if not (math.isfinite(args.eps_elastic) and 0 < args.eps_elastic <= 0.05):
+    if args.eps_elastic is not None and not (math.isfinite(args.eps_elastic)
+                                             and 0 < args.eps_elastic <= 0.05):
         raise ValueError(f"--eps-elastic {args.eps_elastic:g}: must lie in (0, 0.05] (a strain, "
                          "not percent)")
     if not (math.isfinite(args.res_from) and 0 < args.res_from < 1):

@@ -4,7 +4,8 @@
 
 One folder per confining pressure (``sc<kPa>k``): history.csv (eps1, eps_v, sigma1,
 sigma3, ...; compression positive, eps_v dilation positive) and stats.json with E, nu,
-phi_max, eps1 at the peak, psi and phi_res (bridge.triax); finished pressures are skipped.
+phi_max, eps1 at the peak, psi and phi_res (bridge.triax); finished pressures are skipped
+(their results re-measured from history.csv when stats.json holds older measures).
 A figure of sigma1 and eps_v against eps1 (like the paper's Fig. 3) goes to triax.png.
 """
 from __future__ import annotations
@@ -29,25 +30,50 @@ def folder_for(root, sigma_c) -> str:
     return os.path.join(root, f"sc{sigma_c / 1e3:g}k")
 
 
-def finish(folder) -> dict:
-    """Measures of a finished simulation (stats.json.partial + history.csv) -> stats.json."""
-    from bridge import triax
-    from dem.io import atomic_write_json, read_json
+#: version of the measures in stats.json results; 2: E and nu are E50 secants (was 0.1 %)
+MEASURES_VERSION = 2
 
-    partial = read_json(os.path.join(folder, "stats.json.partial"))
-    hist = triax.read_history(os.path.join(folder, "history.csv"), sigma_c=partial["config"]["sigma_c"])
+
+def measures(folder, sigma_c) -> dict:
+    """The results block from the folder's history.csv (bridge.triax measures)."""
+    from bridge import triax
+
+    hist = triax.read_history(os.path.join(folder, "history.csv"), sigma_c=sigma_c)
     eps_max = float(hist.eps1[-1])
     m = triax.measure(hist, res_from=min(triax.RES_FROM, 0.8 * eps_max))
     res = m.results()
     res["eps_v_max"] = float(max(hist.eps_v))
-    partial["results"] = res
+    res["measures_version"] = MEASURES_VERSION
+    return res
+
+
+def finish(folder) -> dict:
+    """Measures of a finished simulation (stats.json.partial + history.csv) -> stats.json."""
+    from dem.io import atomic_write_json, read_json
+
+    partial = read_json(os.path.join(folder, "stats.json.partial"))
+    partial["results"] = measures(folder, partial["config"]["sigma_c"])
     atomic_write_json(os.path.join(folder, "stats.json"), partial)
     os.remove(os.path.join(folder, "stats.json.partial"))
     return partial
 
 
+def remeasure(folder, log=print) -> dict:
+    """A finished run's stats.json, its results recomputed from history.csv (and rewritten)
+    when they come from older measures."""
+    from dem.io import atomic_write_json, read_json
+
+    st = read_json(os.path.join(folder, "stats.json"))
+    if st["results"].get("measures_version") != MEASURES_VERSION:
+        old = st["results"]
+        st["results"] = measures(folder, st["config"]["sigma_c"])
+        st.setdefault("previous_results", old)
+        atomic_write_json(os.path.join(folder, "stats.json"), st)
+        log(f"{folder}: results re-measured (measures version {MEASURES_VERSION}: E50)")
+    return st
+
+
 def run(args) -> int:
-    from dem.io import read_json
     from dem.scenarios.triaxial import make_config, run_triaxial
 
     from ._options import float_list, overrides
@@ -62,7 +88,7 @@ def run(args) -> int:
     for cfg in cfgs:
         folder = folder_for(args.output, cfg.sigma_c)
         if os.path.exists(os.path.join(folder, "stats.json")):
-            st = read_json(os.path.join(folder, "stats.json"))
+            st = remeasure(folder, log)
             log(f"{folder}: finished, skipped")
         else:
             if not os.path.exists(os.path.join(folder, "stats.json.partial")):

@@ -288,7 +288,7 @@ class Triaxial:
                 progress(eps1, row)
             if eps1 >= cfg.eps1_max - 1e-12:
                 break
-            deps = 1e-4 if eps1 < 2e-3 else cfg.history_deps  # fine rows for E and nu (0.1 %)
+            deps = 1e-4 if eps1 < 2e-3 else cfg.history_deps  # fine rows at the start of the curve
             steps = max(1, int(round(deps * H0 / (v * s.dt))))
             n = min(steps, max(1, int(math.ceil((cfg.eps1_max - eps1) * H0 / (v * s.dt)))))
             s.run(n)
