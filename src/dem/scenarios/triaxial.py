@@ -242,7 +242,9 @@ class Triaxial:
                 es.append(e)
                 sig = np.array(self.stresses())
                 ok = np.all(np.abs(sig / cfg.sigma_c - 1) < 0.02)
-                if ok and (e <= cfg.e0 + cfg.e0_tol or (len(es) >= 4 and es[-4] - e < 1e-3)):
+                # stop at the first block inside the band: waiting for the stresses as well
+                # let the E_c/3 specimen compact on to 0.519 (target 0.53 +- 0.01)
+                if e <= cfg.e0 + cfg.e0_tol or (ok and len(es) >= 4 and es[-4] - e < 1e-3):
                     break
             trace.append({"friction_deg": mu, "e": e, "blocks": k + 1})
             log(f"  consolidation at friction {mu:4.1f} deg: e = {e:.4f}")
@@ -258,7 +260,11 @@ class Triaxial:
                 break
         self.e0 = self.void_ratio()
         self.trace = trace
-        log(f"  specimen: {self.n} grains, e0 = {self.e0:.4f} (target {cfg.e0})")
+        band = "" if abs(self.e0 - cfg.e0) <= cfg.e0_tol else (
+            f"; outside e0 +- e0_tol = {cfg.e0} +- {cfg.e0_tol}"
+            + (": the packing stalled above it" if self.e0 > cfg.e0 else
+               ": it compacted past the band within one block (lower prep_steps)"))
+        log(f"  specimen: {self.n} grains, e0 = {self.e0:.4f} (target {cfg.e0}){band}")
 
     def compress(self, history, log=print, progress=None):
         """Axial compression at constant velocity to eps1_max; lateral servos at sigma_c."""
