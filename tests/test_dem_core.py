@@ -446,3 +446,33 @@ def test_threading_layer_prefers_openmp_over_tbb():
     except ImportError:
         pytest.skip(f"OpenMP layer not available here (running on {layer})")
     assert layer == "omp"
+
+
+@pytest.mark.parametrize("moving", ["sphere", "wall"])
+def test_mesh_contact_continuous_across_the_periodic_seam(moving):
+    """A sphere resting with its weight on a flat periodic mesh while it (or the mesh)
+    moves across the seam x = L between two neighbour-list builds: the wall must keep
+    carrying m g.  (The candidate facets are those of the image found at the build; the
+    contact used to vanish when the wrapped relative position jumped by L, and the
+    sphere sank until the next build: the runaway of a sphere trapped in a groove apex of
+    the moving top plate, spheres R_n = 0.5 seed 3.)"""
+    L, W, r = 4e-3, 2e-3, 2.5e-4
+    s = System(period=(L, W, 0), gravity=(0, 0, -G), damping=0.0, threads=1)
+    g = s.add_material(Material(friction_deg=0.0))
+    m = sphere_mass(r)
+    k = 4.0 / 3.0 * E_C * r  # facet convention R_w = 2 r
+    x0 = L - 2e-7 if moving == "sphere" else 2e-7
+    s.add_spheres([[x0, 0.5 * W, r - m * G / k]], r, g,
+                  v=[[0.02, 0, 0]] if moving == "sphere" else None)
+    w = s.add_wall("floor", rectangle((0, 0, 0), (L, 0, 0), (0, W, 0), 4, 2), g)
+    if moving == "wall":
+        s.set_wall_velocity(w, (0.02, 0, 0))
+    fz, rel = [], []
+    for _ in range(400):
+        s.run(1)
+        fz.append(s.B.F[0, 2])  # contact forces only (gravity is added in the integrator)
+        rel.append((s.B.x[0, 0] - s.WS.disp[w, 0]) % L)
+    rel = np.array(rel)
+    assert rel.min() < 1e-4 and rel.max() > L - 1e-4  # the seam was crossed
+    assert s.n_rebuilds <= 1  # ... between two builds
+    assert np.allclose(fz, m * G, rtol=1e-3)

@@ -84,10 +84,10 @@ def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock):
                     BUF.f, BUF.t)
         if WR.rows.shape[0] > 0:
             wall_forces(WR.chunk_r, WR.rows, WR.start, WR.feat,
-                        M.x, M.v, M.w, M.rad, M.mat,
+                        M.x, M.x0, M.v, M.w, M.rad, M.mat,
                         G.pl_p0, G.pl_n, G.pl_wall, G.tr_v, G.tr_n, G.tr_wall, G.tr_base,
                         G.tb_edges, G.tb_verts, G.edge_t, G.vd_start, G.vd_dir,
-                        WS.disp, WS.vel, WS.mat, WS.radf, WS.origin, G.feat_wall,
+                        WS.disp, WS.disp0, WS.vel, WS.mat, WS.radf, WS.origin, G.feat_wall,
                         WR.key, WR.rec,
                         C.E, C.nu, C.tanphi, C.roll_on, C.roll_beta, C.roll_eta,
                         S.period, dt, C.stiff_mode, C.kn, C.ks, C.reproject, C.has_roll,

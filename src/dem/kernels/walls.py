@@ -1,8 +1,10 @@
 """Sphere-wall contacts: infinite planes and triangle meshes (face, edge and vertex contacts).
 
 Geometry is evaluated in each wall's own frame (member position minus the wall's
-displacement, wrapped into [0, L) in periodic directions; meshes are tiled by one
-period on each side so that seams are ordinary shared edges).
+displacement, wrapped into [0, L) in periodic directions at each neighbour-list build
+and moved on continuously until the next, so that the candidate facets found at the
+build stay the right image; meshes are tiled by one period on each side so that seams
+are ordinary shared edges).
 
 Feature keys (history keys): plane p -> p; face of base triangle t -> Np + t;
 edge e -> Np + NB + e; vertex v -> Np + NB + NE + v.  A sphere touching several
@@ -196,10 +198,10 @@ def remap_slots(old_rows, old_key, old_rec, new_rows, new_key, new_rec):
 
 @njit(**JIT_PAR)
 def wall_forces(chunk_r, rows, rstart, feat,
-                x, mvel, mspin, rad, mmat,
+                x, x0, mvel, mspin, rad, mmat,
                 pl_p0, pl_n, pl_wall, tr_v, tr_n, tr_wall, tr_base,
                 tb_edges, tb_verts, edge_t, vd_start, vd_dir,
-                w_disp, w_vel, w_mat, w_radf, w_origin, feat_wall,
+                w_disp, w_disp0, w_vel, w_mat, w_radf, w_origin, feat_wall,
                 slot_key, slot_rec,
                 mat_E, mat_nu, tanphi, roll_on, roll_beta, roll_eta,
                 period, dt, stiff_mode, kn_c, ks_c, reproject, has_roll,
@@ -251,9 +253,15 @@ def wall_forces(chunk_r, rows, rstart, feat,
                 else:
                     t = f - npl
                     w = tr_wall[t]
-                    px = wrap(x[k, 0] - w_disp[w, 0], period[0])
-                    py = wrap(x[k, 1] - w_disp[w, 1], period[1])
-                    pz = wrap(x[k, 2] - w_disp[w, 2], period[2])
+                    # the image the candidates were found for (at the last build), moved on
+                    # continuously: wrapping the position now would jump by L at the seam
+                    # and lose the contact until the next build
+                    px = wrap(x0[k, 0] - w_disp0[w, 0], period[0]) + min_image(
+                        x[k, 0] - x0[k, 0] - (w_disp[w, 0] - w_disp0[w, 0]), period[0])
+                    py = wrap(x0[k, 1] - w_disp0[w, 1], period[1]) + min_image(
+                        x[k, 1] - x0[k, 1] - (w_disp[w, 1] - w_disp0[w, 1]), period[1])
+                    pz = wrap(x0[k, 2] - w_disp0[w, 2], period[2]) + min_image(
+                        x[k, 2] - x0[k, 2] - (w_disp[w, 2] - w_disp0[w, 2]), period[2])
                     qx, qy, qz, reg = closest_on_triangle(
                         px, py, pz, tr_v[t, 0], tr_v[t, 1], tr_v[t, 2], tr_v[t, 3], tr_v[t, 4],
                         tr_v[t, 5], tr_v[t, 6], tr_v[t, 7], tr_v[t, 8])
