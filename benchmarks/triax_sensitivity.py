@@ -24,7 +24,9 @@ import numpy as np
 
 def variants(model: str) -> dict[str, list[str]]:
     mu = 26.0 if model == "clumps" else 18.0
-    return {"base": [], "E_c/3": ["--set", "E_c=1e8"],
+    # E_c/3 on the base specimen: consolidated with the base E_c (bit-identical friction
+    # ladder), then E_c/3 for the final equilibration and the test (paired specimens)
+    return {"base": [], "E_c/3": ["--set", "E_c=1e8", "--set", "prep_E_c=3e8"],
             "mu*0.8": ["--set", f"grain_friction_deg={0.8 * mu:g}"]}
 
 

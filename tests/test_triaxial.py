@@ -102,3 +102,19 @@ def test_finished_run_with_old_measures_is_remeasured_from_its_history(tmp_path)
     mtime = (f / "stats.json").stat().st_mtime_ns
     remeasure(str(f), log=lambda *a: None)  # current measures: left alone
     assert (f / "stats.json").stat().st_mtime_ns == mtime
+
+
+def test_prep_E_c_gives_the_same_specimen_with_the_test_stiffness():
+    """prep_E_c: the consolidation of the E_c = 300 MPa material, then E_c/3 for the test.
+    The friction ladder is bit-identical to the base specimen's; only the final
+    re-equilibration at sigma_c (3x softer contacts: more overlap) lowers e0."""
+    base = dict(eps1_max=0.002, threads=1, prep_max_blocks=4)
+    a = tx.Triaxial(tx.make_config("tiny", "spheres", 2e5, base))
+    a.consolidate(log=lambda *x: None)
+    b = tx.Triaxial(tx.make_config("tiny", "spheres", 2e5, {**base, "E_c": 1e8, "prep_E_c": 3e8}))
+    b.consolidate(log=lambda *x: None)
+    assert [t["e"] for t in a.trace] == [t["e"] for t in b.trace]
+    assert b.s.materials[b.grain].E_c == 1e8 and a.s.materials[a.grain].E_c == 3e8
+    assert b.e0 < a.e0
+    with pytest.raises(ValueError, match="prep_E_c"):
+        tx.make_config("tiny", "spheres", 2e5, {"prep_E_c": -1.0})

@@ -48,6 +48,7 @@ class TriaxialConfig:
     prep_damping: float = 0.3
     grain_friction_deg: float = -1.0  #: -1: 26 (clumps) / 18 (spheres)
     E_c: float = 300e6
+    prep_E_c: float = 0.0  #: E_c during consolidation (0: E_c); paired sensitivity specimens
     nu_c: float = 0.3
     density: float = 2600.0
     beta: float = 0.7
@@ -71,6 +72,8 @@ class TriaxialConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} = {v} must be > 0")
+        if not (math.isfinite(self.prep_E_c) and self.prep_E_c >= 0):
+            raise ValueError(f"prep_E_c = {self.prep_E_c} must be >= 0 Pa (0: the test E_c)")
         if self.d_min > self.d_max:
             raise ValueError(f"d_min = {self.d_min} m must not exceed d_max = {self.d_max} m")
         if self.size < 4 * self.d_max:
@@ -142,9 +145,10 @@ class Triaxial:
         rng = np.random.default_rng(cfg.seed)
         s = System(gravity=(0, 0, 0), damping=cfg.prep_damping, dt_safety=cfg.dt_safety,
                    threads=cfg.threads or None)
-        self.grain = s.add_material(Material("grain", cfg.E_c, cfg.nu_c, cfg.grain_friction, cfg.density,
+        E_prep = cfg.prep_E_c or cfg.E_c
+        self.grain = s.add_material(Material("grain", E_prep, cfg.nu_c, cfg.grain_friction, cfg.density,
                                              beta=cfg.beta, eta=cfg.eta))
-        self.wall_mat = s.add_material(Material("wall", cfg.E_c, cfg.nu_c, 0.0, cfg.density))
+        self.wall_mat = s.add_material(Material("wall", E_prep, cfg.nu_c, 0.0, cfg.density))
         L = cfg.size
         V = L ** 3
         n = int(round(V / ((1 + cfg.e0) * mean_grain_volume(cfg.d_min, cfg.d_max))))
@@ -251,6 +255,13 @@ class Triaxial:
             if e <= cfg.e0 + cfg.e0_tol:
                 break
         s.set_material(self.grain, friction_deg=cfg.grain_friction, rolling=cfg.model == "spheres")
+        if cfg.prep_E_c and cfg.prep_E_c != cfg.E_c:
+            # the specimen of the prep_E_c material, re-equilibrated with the test E_c below
+            # (the time step stays that of the stiffer of the two)
+            s.set_material(self.grain, E_c=cfg.E_c)
+            s.set_material(self.wall_mat, E_c=cfg.E_c)
+            if cfg.E_c > cfg.prep_E_c:
+                s.set_time_step(min(s.dt, s.critical_time_step() * cfg.dt_safety))
         s.set_damping(cfg.damping)
         for _ in range(cfg.prep_max_blocks):
             s.run(cfg.prep_steps)
