@@ -31,7 +31,7 @@ Measures (pure numpy; the DEM triaxial scenario uses the same functions):
   5 cm quick cube and 0.14 % in the paper's 10 cm cube at I = 1e-3), so over the first 0.1 %
   the deviator climbs in steps and the 0.1 % secant read E_c/3 as -80 % (quick) and -34 %
   (paper size) where E50 reads -61 % and -58 % (the paper: -60 %).  E50 is reached at
-  eps1 = 0.4-1.6 %, 3-20 round trips.
+  eps1 = 0.2-1.6 %, 3-23 round trips (measured, both models, 50-500 kPa).
 
 Derivation of nu (small strains): with the lateral strain ``eps3`` (compression positive; the
 specimen bulges, ``eps3 < 0``) the volume change is ``dV/V0 = -(eps1 + 2 eps3)``, so
@@ -39,7 +39,7 @@ specimen bulges, ``eps3 < 0``) the volume change is ``dV/V0 = -(eps1 + 2 eps3)``
 ``nu = -d eps3/d eps1 = (1 + d eps_v/d eps1)/2``.  Check: linear elasticity at constant
 sigma3 gives ``eps_v = -(1 - 2 nu) eps1`` and the formula returns nu.  (The DEM's
 ``eps_v = dV/V0`` with ``V = H W D`` differs from the linear form by O(eps1) relative, i.e.
-about eps1/2 relative: < 1 % of nu over the E50 range of 0.4-1.6 %.)
+about eps1/2 relative: < 1 % of nu over the E50 range of 0.2-1.6 %.)
 """
 from __future__ import annotations
 
