@@ -62,6 +62,44 @@ def test_servo_holds_sigma_n_on_elastic_packing():
     assert -s.wall_force(0)[2] == pytest.approx(s.wall_force(top)[2], rel=0.02)
 
 
+class _FakeCompaction:
+    """A packing whose void ratio drops by 0.01 per block while the top force stays 10 % off."""
+
+    def __init__(self, e_start, cfg):
+        self.cfg, self.top, self.e = cfg, 0, e_start
+        target = cfg.sigma_n * cfg.area
+        force = np.zeros((1, 3))
+        force[0, 2] = 1.1 * target
+        self.system = self
+
+        class WS:
+            pass
+
+        self.WS = WS()
+        self.WS.force = force
+
+    def run(self, n):
+        self.e -= 0.01
+
+    def void_ratio(self):
+        return self.e
+
+    def unbalanced_force(self):
+        return 1.0
+
+
+def test_compaction_stops_at_the_first_block_inside_the_band_without_waiting_for_sigma_n():
+    cfg = sb.make_config("quick", Rn=1.0, model="clumps")
+    fake = _FakeCompaction(0.605, cfg)
+    blocks, why = sb._equilibrate(fake, 60, e_stop=cfg.e0 + cfg.e0_tol)
+    # 0.595, 0.585, 0.575, 0.565, 0.555: the fifth block is the first with e <= 0.56
+    assert (blocks, why) == (5, "target")
+    assert abs(fake.e - 0.555) < 1e-12
+    # without the band the same packing runs to the block limit (sigma_n never settles)
+    fake = _FakeCompaction(0.605, cfg)
+    assert sb._equilibrate(fake, 7) == (7, "max_blocks")
+
+
 def test_config_validation_messages():
     with pytest.raises(ValueError, match="R_n = -0.1"):
         sb.make_config("quick", Rn=-0.1)

@@ -187,9 +187,10 @@ PRESETS = {
     "paper": dict(mode="box", length=0.1, width=5e-3, height=0.02, u_max=8e-3,
                   residual=(6.5e-3, 7.5e-3), u_profile=7e-3),
     # reduced: periodic 16 x 6 x 20 d50, sheared to 14 d50 (minutes)
-    # (designed for I = 8e-4 so that the measured zone I stays below 1e-3)
+    # (designed for I = 6.5e-4: the measured zone I of single history rows fluctuates up to
+    # 1.4x the design value, and must stay below 1e-3)
     "quick": dict(mode="periodic", length=8e-3, width=3e-3, height=10e-3, u_max=7e-3,
-                  residual=(6e-3, 7e-3), dt_safety=0.7, inertial_number=8e-4),
+                  residual=(6e-3, 7e-3), dt_safety=0.7, inertial_number=6.5e-4),
     # tests only: a few hundred grains, fast loading (not quasi-static)
     "tiny": dict(mode="periodic", length=4e-3, width=3e-3, height=4e-3, u_max=6e-4,
                  residual=(4e-4, 6e-4), inertial_number=1e-2, prep_growth=6, prep_steps=500,
@@ -339,7 +340,12 @@ def _servo_top(sp: Specimen, vmax: float):
 def _equilibrate(sp: Specimen, max_blocks: int, tol_ub: float = 0.05, tol_sigma: float = 0.02,
                  e_stop: float | None = None, de_stall: float = 1e-3):
     """Run damped blocks of ``prep_steps`` until the unbalanced force ratio and the sigma_n
-    error are small (and, during compaction, until e <= e_stop or e stalls).
+    error are small; during compaction (``e_stop`` given) until the first block that ends
+    with e <= e_stop, or until e stalls under the held sigma_n.
+
+    The target stop does not wait for the sigma_n error: the servo is still pushing while
+    the packing compacts, and waiting let a clumps specimen go on from the band to
+    e0 = 0.524 (target 0.55 +- 0.01).  The stress is settled at the test friction after.
 
     Returns (blocks, reason) with reason "equilibrium", "target", "stalled" or "max_blocks".
     """
@@ -352,7 +358,7 @@ def _equilibrate(sp: Specimen, max_blocks: int, tol_ub: float = 0.05, tol_sigma:
         es.append(e)
         err = abs(s.WS.force[sp.top, 2] - target) / target
         if e_stop is not None:
-            if e <= e_stop and err < tol_sigma:
+            if e <= e_stop:
                 return k + 1, "target"
             if len(es) >= 4 and es[-4] - e < de_stall and err < tol_sigma:
                 return k + 1, "stalled"
@@ -408,8 +414,14 @@ def prepare(cfg: ShearBoxConfig, log=print) -> Specimen:
     sp.info.update({"e0": sp.void_ratio(), "prep_trace": trace, "prep_equilibrium": why,
                     "prep_wall_s": time.time() - t0, "prep_steps": s.step,
                     "z_top0": sp.top_height()})
-    log(f"  specimen: {sp.info['n_grains']} grains, e0 = {sp.info['e0']:.4f} "
-        f"(target {cfg.e0}), height {sp.top_height() * 1e3:.3f} mm, {time.time() - t0:.0f} s")
+    e0 = sp.info["e0"]
+    band = "" if abs(e0 - cfg.e0) <= cfg.e0_tol else (
+        f"; outside e0 +- e0_tol = {cfg.e0} +- {cfg.e0_tol}"
+        + (": the packing stalled above it" if e0 > cfg.e0 else
+           ": it compacted past the band within one block (lower prep_steps)"))
+    log(f"  specimen: {sp.info['n_grains']} grains, e0 = {e0:.4f} "
+        f"(target {cfg.e0}), height {sp.top_height() * 1e3:.3f} mm, {time.time() - t0:.0f} s"
+        + band)
     return sp
 
 
