@@ -170,6 +170,19 @@ def test_known_peak_residual_dilatancy():
         T.moving_average(h.eps1, 4)
 
 
+def test_runs_ending_before_the_residual_window_use_their_last_fifth():
+    """A run stopped at eps1 = 0.15 has one row at eps1 >= 0.15: the default window starts
+    at 0.8 * 0.15 = 0.12, where the known curve has reached phi_res = 33 deg."""
+    assert T.default_res_from(0.3) == T.RES_FROM == 0.15
+    assert T.default_res_from(0.15) == pytest.approx(0.12, abs=1e-15)
+    h = known_curve(n=301, emax=0.15)
+    with pytest.raises(ValueError, match="residual window"):
+        T.measure(h, res_from=0.15)
+    f = fit_curve(h, 2e5)
+    assert f.dem.res_from == pytest.approx(0.12, abs=1e-15)
+    assert f.dem.phi_res_deg == pytest.approx(33.0, abs=1e-10)
+
+
 # ---------------------------------------------------------------------- element test
 def test_element_test_elastic_and_held_lateral_stress():
     m = Material.elastic(G=30e6, nu=0.25)

@@ -31,8 +31,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bridge.triax import (EPS_ELASTIC, RES_FROM, TriaxHistory, TriaxMeasures, TriaxRun, measure,
-                          mobilized_friction_deg)
+from bridge.triax import (EPS_ELASTIC, TriaxHistory, TriaxMeasures, TriaxRun, default_res_from,
+                          measure, mobilized_friction_deg)
 
 MODES = ("triaxial", "plane_strain")
 DILATANCY = ("cap", "rowe")
@@ -251,7 +251,7 @@ def _material(base, G, nu, x, psi_max_deg, e0):
 def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
               nu: float | None = None, base=None, mode: str = "triaxial",
               dilatancy: str = "cap", elastic: str = "secant", window: int = 1,
-              res_from: float = RES_FROM, eps_E: float | None = EPS_ELASTIC, e0: float | None = None,
+              res_from: float | None = None, eps_E: float | None = EPS_ELASTIC, e0: float | None = None,
               key_weight: float = 2.0, peak_weight: float = 1.0, residual_weight: float = 1.0,
               label: str = "curve", model: str = "-", max_step: float = MAX_STEP) -> RunFit:
     """Fit the "sand" law to one triaxial curve (compression positive, Pa).
@@ -275,6 +275,8 @@ def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
     if elastic not in ELASTIC:
         raise ValueError(f"elastic {elastic!r}: valid {', '.join(ELASTIC)}")
     base = base or Material.S0()
+    if res_from is None:
+        res_from = default_res_from(history.eps1[-1])
     dem = measure(history, window=window, res_from=res_from, eps_E=eps_E)
     if E is None:
         E, nu = (dem.E, dem.nu) if elastic == "secant" else (dem.E_tangent, dem.nu_tangent)

@@ -177,6 +177,12 @@ def peak(eps1, phi_deg, window: int = 1) -> tuple[float, float]:
     return float(ph[i]), float(eps1[i])
 
 
+def default_res_from(eps1_max: float) -> float:
+    """Residual window start for a run that ends at ``eps1_max``: RES_FROM, or 0.8 eps1_max
+    for runs stopped before 1.25 RES_FROM (so that the window keeps its last fifth)."""
+    return min(RES_FROM, 0.8 * float(eps1_max))
+
+
 def residual_friction(eps1, phi_deg, res_from: float = RES_FROM) -> float:
     """Mean friction [deg] over the rows with ``eps1 >= res_from`` (at least two rows)."""
     eps1, ph = np.asarray(eps1, float), np.asarray(phi_deg, float)

@@ -51,8 +51,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--eps-elastic", type=float, default=None, metavar="EPS",
                         help="axial strain range of E and nu (default: up to half the peak "
                              "deviator, E50)")
-    parser.add_argument("--res-from", type=float, default=0.15, metavar="EPS",
-                        help="residual window eps1 >= EPS (default 0.15)")
+    parser.add_argument("--res-from", type=float, default=None, metavar="EPS",
+                        help="residual window eps1 >= EPS (default 0.15, or 0.8 of the last "
+                             "eps1 of a run that ends before 0.1875, as dembc triax does)")
     parser.add_argument("--smooth", type=int, default=1, metavar="N",
                         help="odd moving-average window (rows) for the peak and dilation rate "
                              "(default 1: none)")
@@ -75,7 +76,7 @@ def run(args) -> int:
                                              and 0 < args.eps_elastic <= 0.05):
         raise ValueError(f"--eps-elastic {args.eps_elastic:g}: must lie in (0, 0.05] (a strain, "
                          "not percent)")
-    if not (math.isfinite(args.res_from) and 0 < args.res_from < 1):
+    if args.res_from is not None and not (math.isfinite(args.res_from) and 0 < args.res_from < 1):
         raise ValueError(f"--res-from {args.res_from:g}: must lie in (0, 1) (a strain, not percent)")
     if args.smooth < 1 or args.smooth % 2 == 0:
         raise ValueError(f"--smooth {args.smooth}: must be an odd number of rows >= 1")

@@ -40,7 +40,7 @@ def measures(folder, sigma_c) -> dict:
 
     hist = triax.read_history(os.path.join(folder, "history.csv"), sigma_c=sigma_c)
     eps_max = float(hist.eps1[-1])
-    m = triax.measure(hist, res_from=min(triax.RES_FROM, 0.8 * eps_max))
+    m = triax.measure(hist, res_from=triax.default_res_from(eps_max))
     res = m.results()
     res["eps_v_max"] = float(max(hist.eps_v))
     res["measures_version"] = MEASURES_VERSION
