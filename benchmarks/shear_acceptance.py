@@ -1,0 +1,138 @@
+"""Acceptance of the direct interface shear test (issue 4) over a quick-preset sweep.
+
+    dembc sweep --rn 1,0.01,0.5,0.25,0.1 --model clumps,spheres --preset quick -o out/dem
+    python benchmarks/shear_acceptance.py out/dem [--json out/dem/acceptance.json]
+
+Reads every ``<model>_rn<R_n>/stats.json`` of the sweep folder and prints, per model, a
+table of our values beside the paper's (bridge.reference: Table 2 phi_w peak/residual,
+eps_v, and the reported A, B, t_s), with the wall-clock time and grains of each run, then
+the issue's checks:
+
+* R_n = 0.01: phi_peak and phi_res = 18 +- 1.5 deg, B >= 0.95, t_s <= 2 d50;
+* R_n = 1.0: 40 <= phi_peak <= 55, 28 <= phi_res <= 38, eps_v,res > 0, B <= 0.2, t_s >= 6 d50;
+* phi_peak non-decreasing and B non-increasing over R_n = 0.01, 0.1, 0.25, 0.5, 1.0;
+* the measured zone inertial number I <= 1e-3 (every history row) in every run.
+
+Exit status 0 when every check of every model found holds, 1 otherwise (2: no runs).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+
+ORDER = (0.01, 0.1, 0.25, 0.5, 1.0)
+
+
+def load(root: str) -> dict[str, dict[float, dict]]:
+    """{model: {R_n: stats}} of the finished cases under ``root``."""
+    out: dict[str, dict[float, dict]] = {}
+    for name in sorted(os.listdir(root)):
+        p = os.path.join(root, name, "stats.json")
+        if os.path.isfile(p):
+            with open(p) as f:
+                st = json.load(f)
+            c = st["config"]
+            out.setdefault(c["model"], {})[float(c["Rn"])] = st
+    return out
+
+
+def checks(runs: dict[float, dict]) -> list[tuple[str, bool, str]]:
+    """(check, passed, what was measured) for one model's runs."""
+    res = []
+
+    def r(rn, key):
+        v = runs[rn]["results"][key]
+        return float("nan") if v is None else float(v)
+
+    if 0.01 in runs:
+        pk, rs, B, ts = (r(0.01, k) for k in ("phi_peak_deg", "phi_res_deg", "B", "t_s_d50"))
+        res.append(("R_n 0.01: phi_peak, phi_res = 18 +- 1.5 deg",
+                    abs(pk - 18) <= 1.5 and abs(rs - 18) <= 1.5, f"{pk:.2f}, {rs:.2f}"))
+        res.append(("R_n 0.01: B >= 0.95", B >= 0.95, f"{B:.3f}"))
+        res.append(("R_n 0.01: t_s <= 2 d50", ts <= 2, f"{ts:.1f}"))
+    if 1.0 in runs:
+        pk, rs, ev, B, ts = (r(1.0, k) for k in ("phi_peak_deg", "phi_res_deg", "eps_v_res",
+                                                 "B", "t_s_d50"))
+        res.append(("R_n 1: 40 <= phi_peak <= 55 deg", 40 <= pk <= 55, f"{pk:.2f}"))
+        res.append(("R_n 1: 28 <= phi_res <= 38 deg", 28 <= rs <= 38, f"{rs:.2f}"))
+        res.append(("R_n 1: dilatant (eps_v,res > 0)", ev > 0, f"{100 * ev:.2f} %"))
+        res.append(("R_n 1: B <= 0.2", B <= 0.2, f"{B:.4f}"))
+        res.append(("R_n 1: t_s >= 6 d50", ts >= 6, f"{ts:.1f}"))
+    have = [rn for rn in ORDER if rn in runs]
+    if len(have) == len(ORDER):
+        pk = [r(rn, "phi_peak_deg") for rn in ORDER]
+        B = [r(rn, "B") for rn in ORDER]
+        res.append(("phi_peak non-decreasing over R_n 0.01..1",
+                    all(b >= a for a, b in zip(pk, pk[1:])), ", ".join(f"{v:.1f}" for v in pk)))
+        res.append(("B non-increasing over R_n 0.01..1",
+                    all(b <= a for a, b in zip(B, B[1:])), ", ".join(f"{v:.3f}" for v in B)))
+    Imax = {rn: r(rn, "inertial_number_max") for rn in runs}
+    worst = max(Imax, key=lambda k: Imax[k])
+    res.append(("I <= 1e-3 in every run", all(v <= 1e-3 for v in Imax.values()),
+                f"max {Imax[worst]:.3g} at R_n {worst:g}"))
+    return res
+
+
+def table(model: str, runs: dict[float, dict]) -> str:
+    from bridge import reference as ref
+
+    def pv(q, rn):
+        v = ref.value(q, rn, model) if rn in ref.RN else None
+        return "–" if v is None else f"{v:g}"
+
+    def f(v, fmt):
+        return "–" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
+
+    lines = [f"| {model} R_n | φ_peak ours / paper ° | φ_res ours / paper ° | ε_v,res ours / paper % "
+             "| B ours / paper | A ours / paper | t_s/d50 ours / paper | I_max | e0 | grains | wall s |",
+             "|---" * 11 + "|"]
+    for rn in sorted(runs, reverse=True):
+        st = runs[rn]
+        x, c, run = st["results"], st["config"], st["run"]
+        ev_p = ref.value("eps_v_res", rn, model) if rn in ref.RN else None
+        lines.append(
+            f"| {rn:g} | {f(x['phi_peak_deg'], '.1f')} / {pv('phi_peak_deg', rn)} "
+            f"| {f(x['phi_res_deg'], '.1f')} / {pv('phi_res_deg', rn)} "
+            f"| {100 * x['eps_v_res']:.2f} / {'–' if ev_p is None else f'{100 * ev_p:g}'} "
+            f"| {f(x['B'], '.4f')} / {pv('B', rn)} | {f(x['A'], '.3f')} / {pv('A', rn)} "
+            f"| {f(x['t_s_d50'], '.1f')} / {pv('t_s_d50', rn)} | {x['inertial_number_max']:.2g} "
+            f"| {c['e0']:.3f} | {run['grains']} | {run['wall_clock_s']:.0f} |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("sweep", help="a dembc sweep output folder")
+    ap.add_argument("--json", help="write the checks here as JSON")
+    a = ap.parse_args(argv)
+    if not os.path.isdir(a.sweep):
+        print(f"shear_acceptance: {a.sweep}: no such folder", file=sys.stderr)
+        return 2
+    data = load(a.sweep)
+    if not data:
+        print(f"shear_acceptance: {a.sweep}: no finished runs (stats.json)", file=sys.stderr)
+        return 2
+    ok_all, report = True, {}
+    for model in sorted(data):
+        print(table(model, data[model]))
+        print()
+        cs = checks(data[model])
+        report[model] = [{"check": n, "pass": bool(p), "measured": m} for n, p, m in cs]
+        for n, p, m in cs:
+            ok_all &= p
+            print(f"  {'PASS' if p else 'FAIL'}  {n}: {m}")
+        print()
+    if a.json:
+        from dem.io import atomic_write_json
+
+        atomic_write_json(a.json, {"sweep": os.path.abspath(a.sweep), "checks": report,
+                                   "all_pass": bool(ok_all)})
+    print("all checks pass" if ok_all else "some checks FAIL")
+    return 0 if ok_all else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
