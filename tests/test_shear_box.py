@@ -111,6 +111,8 @@ def test_config_validation_messages():
         sb.make_config("quick", Rn=0.5, overrides={"e0": 0.2})
     with pytest.raises(ValueError, match="unknown shear-test parameter"):
         sb.make_config("quick", Rn=0.5, overrides={"heigth": 0.01})
+    with pytest.raises(ValueError, match="servo_vmax_factor = 0"):
+        sb.make_config("quick", overrides={"servo_vmax_factor": 0.0})
     cfg = sb.make_config("quick", Rn=0.5, model="clumps")
     assert cfg.grain_friction == 26.0 and cfg.mode == "periodic"
     assert sb.make_config("quick", Rn=0.5).grain_friction == 18.0
@@ -206,10 +208,30 @@ def test_resume_after_interruption_matches_uninterrupted_run(tiny_run):
     finally:
         sb._ProgressBar.update = orig
     assert (b / "checkpoint.npz").exists() and not (b / "stats.json").exists()
+    # the per-grain bookkeeping sits in the npz beside the engine state, not in the JSON
+    ck = json.loads((b / "checkpoint.json").read_text())
+    assert "X0" not in ck and "u_prev" not in ck["state"]
+    extra = System.load_extra(b / "checkpoint.npz")
+    n = System.load(b / "checkpoint.npz", threads=1).n_bodies
+    assert extra["X0"].shape == (n, 3) and extra["u_prev"].shape == (n,)
     stats_b = sb.run_shear(cfg, b, resume=True, progress=False, log=lambda *a: None)
     assert stats_b["results"] == stats["results"]
     assert (b / "history.csv").read_text().splitlines() == a_hist
     assert sb.run_shear(cfg, b, resume=True, progress=False, log=lambda *a: None)["results"] == stats["results"]
+
+
+def test_checkpoints_of_before_the_npz_bookkeeping_still_resume():
+    """checkpoint.json files written before 2026-12-17 held X0 and u_prev as lists."""
+    run = sb.ShearRun.__new__(sb.ShearRun)
+    X0 = np.arange(6.0).reshape(2, 3)
+    run.restore({"u_done": 1e-4, "u_prev": [0.25, [1e-6, 2e-6]]}, {},
+                legacy={"X0": X0.tolist(), "state": {}})
+    assert np.array_equal(run.X0, X0) and run.u_prev[0] == 0.25
+    assert np.array_equal(run.u_prev[1], [1e-6, 2e-6]) and "u_prev" not in run.state
+    new = sb.ShearRun.__new__(sb.ShearRun)
+    new.restore(run.state, run.checkpoint_arrays())
+    assert np.array_equal(new.X0, X0) and new.u_prev[0] == 0.25
+    assert np.array_equal(new.u_prev[1], run.u_prev[1]) and new.state == {"u_done": 1e-4}
 
 
 def test_sweep_threads_follow_set_threads_else_cores_over_jobs(monkeypatch):
@@ -316,3 +338,57 @@ def test_runaway_keeps_the_last_good_checkpoint_and_saves_the_state_in_the_folde
     good = System.load(folder / "checkpoint.npz", threads=1)
     assert good.step == ck["step"]
     assert np.max(np.linalg.norm(good.B.v, axis=1)) < good.S.vmax   # not the runaway state
+
+
+def _bench(name):
+    import importlib.util
+    from pathlib import Path
+
+    p = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, p)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_shear_acceptance_checks_on_synthetic_sweeps(tmp_path, capsys):
+    acc = _bench("shear_acceptance")
+    # (phi_peak, phi_res, eps_v, B, t_s, I_max) per R_n: passing values, then one failure each
+    good = {0.01: (18.5, 18.1, 2e-4, 0.997, 1.3, 6e-5), 0.1: (23.7, 21.3, 5e-3, 0.97, 2.3, 7e-5),
+            0.25: (33.0, 27.6, 0.03, 0.68, 5.3, 5e-4), 0.5: (44.8, 32.2, 0.07, 0.012, 20.6, 8e-4),
+            1.0: (46.7, 32.0, 0.074, 0.0014, 21.2, 9e-4)}
+
+    def write(root, vals):
+        for rn, (pk, rs, ev, B, ts, I) in vals.items():
+            d = root / f"spheres_rn{rn:g}"
+            d.mkdir(parents=True)
+            (d / "stats.json").write_text(json.dumps({
+                "config": {"model": "spheres", "Rn": rn, "e0": 0.55},
+                "results": {"phi_peak_deg": pk, "phi_res_deg": rs, "eps_v_res": ev, "B": B,
+                            "A": 0.1, "t_s_d50": ts, "inertial_number_max": I},
+                "run": {"grains": 1850, "wall_clock_s": 400.0}}))
+
+    write(tmp_path / "ok", good)
+    assert acc.main([str(tmp_path / "ok"), "--json", str(tmp_path / "ok.json")]) == 0
+    out = capsys.readouterr().out
+    assert "| 0.5 | 44.8 / 44 | 32.2 / 32 |" in out and "FAIL" not in out
+    assert json.loads((tmp_path / "ok.json").read_text())["all_pass"] is True
+    bad = dict(good)
+    bad[0.5] = (47.0, 32.2, 0.07, 0.012, 20.6, 1.06e-3)   # peak above R_n = 1, I too high
+    write(tmp_path / "bad", bad)
+    assert acc.main([str(tmp_path / "bad")]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL  phi_peak non-decreasing" in out and "FAIL  I <= 1e-3" in out
+    assert "PASS  B non-increasing" in out and "PASS  R_n 1: B <= 0.2" in out
+    assert acc.main([str(tmp_path / "none")]) == 2
+
+
+def test_resume_compares_configs_with_new_fields_at_their_defaults():
+    cfg = sb.make_config("quick", Rn=0.5)
+    stored = json.loads(json.dumps(cfg.to_dict()))
+    assert sb.config_changes(stored, cfg) == []
+    del stored["servo_vmax_factor"]          # a folder written before the field existed
+    assert sb.config_changes(stored, cfg) == []
+    assert sb.config_changes(stored, sb.make_config("quick", Rn=0.5, overrides={
+        "servo_vmax_factor": 5.0})) == ["servo_vmax_factor"]
+    assert sb.config_changes(stored, sb.make_config("quick", Rn=1.0)) == ["Rn"]

@@ -893,9 +893,21 @@ class System:
             if os.path.exists(tmp):
                 os.remove(tmp)
 
-    def save(self, path):
-        """Save the complete state (atomic write, numpy .npz, no pickle)."""
-        self._save_dict(self.state_dict(), path)
+    def save(self, path, extra: dict | None = None):
+        """Save the complete state (atomic write, numpy .npz, no pickle).
+
+        ``extra``: arrays of the caller (e.g. a scenario's per-grain bookkeeping) stored in
+        the same file, so that they are never out of step with the engine state; read them
+        back with :meth:`load_extra`."""
+        d = self.state_dict()
+        d.update({f"extra.{k}": np.asarray(v) for k, v in (extra or {}).items()})
+        self._save_dict(d, path)
+
+    @staticmethod
+    def load_extra(path) -> dict:
+        """The ``extra`` arrays saved with :meth:`save` (empty for files without any)."""
+        with np.load(path, allow_pickle=False) as z:
+            return {k[6:]: z[k] for k in z.files if k.startswith("extra.")}
 
     @classmethod
     def load(cls, path, threads=None) -> "System":

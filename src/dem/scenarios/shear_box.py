@@ -87,6 +87,7 @@ class ShearBoxConfig:
     prep_steps: int = 1000  #: damped steps per growth increment / equilibration block
     prep_max_blocks: int = 60
     servo_gain: float = 0.2
+    servo_vmax_factor: float = 1.0  #: top servo speed limit while shearing, in shear velocities
     dt_safety: float = 0.5
     history_du: float = 5e-5
     snapshot_du: float = 1e-3
@@ -130,6 +131,9 @@ class ShearBoxConfig:
             bad(f"residual window {self.residual} must satisfy 0 <= lo < hi <= u_max = {self.u_max}")
         if self.u_profile and not (0 < self.u_profile <= self.u_max):
             bad(f"u_profile = {self.u_profile} must be in (0, u_max]")
+        if not (math.isfinite(self.servo_vmax_factor) and self.servo_vmax_factor > 0):
+            bad(f"servo_vmax_factor = {self.servo_vmax_factor} must be > 0 (the top servo's "
+                "speed limit in shear velocities)")
         if not (0 <= self.damping < 1 and 0 <= self.prep_damping < 1):
             bad("damping values must be in [0, 1)")
 
@@ -467,6 +471,32 @@ class ShearRun:
         self.progress = progress
         self.state = {"u_done": 0.0, "next_hist": 0.0, "next_snap": 0.0, "snap_index": 0,
                       "residual_samples": [], "t_shear_s": 0.0}
+        #: per-grain bookkeeping, checkpointed as arrays beside the engine state
+        self.X0 = None          #: grain positions at the start of shearing [m]
+        self.u_prev = None      #: (time [s], x-displacements [m]) at the previous history row
+
+    def checkpoint_arrays(self) -> dict:
+        d = {"X0": self.X0}
+        if self.u_prev is not None:
+            d["u_prev_time"] = np.float64(self.u_prev[0])
+            d["u_prev"] = self.u_prev[1]
+        return d
+
+    def restore(self, state: dict, arrays: dict, legacy: dict | None = None):
+        """Bookkeeping from a checkpoint: ``state`` (JSON), ``arrays`` (System.load_extra);
+        ``legacy``: a checkpoint.json of before 2026-12-17 that held X0 and u_prev itself."""
+        self.state = dict(state)
+        self.u_prev = None
+        legacy = legacy or {}
+        if "X0" in arrays:
+            self.X0 = np.array(arrays["X0"])
+            if "u_prev" in arrays:
+                self.u_prev = (float(arrays["u_prev_time"]), np.array(arrays["u_prev"]))
+        else:
+            self.X0 = np.asarray(legacy["X0"], float)
+            up = self.state.pop("u_prev", None)
+            if up is not None:
+                self.u_prev = (float(up[0]), np.asarray(up[1], float))
 
     # ---------------------------------------------------------------- set-up
     def start(self):
@@ -478,7 +508,7 @@ class ShearRun:
         moving = [sp.top] if cfg.mode == "periodic" else [sp.top, sp.walls["left"], sp.walls["right"]]
         for w in moving:
             s.set_wall_velocity(w, (v, 0.0, 0.0))
-        _servo_top(sp, vmax=v)
+        _servo_top(sp, vmax=cfg.servo_vmax_factor * v)
         sp.info["z_top0"] = sp.top_height()
         sp.info["x_wall0"] = {k: float(s.WS.disp[w, 0]) for k, w in sp.walls.items()}
         sp.info["step0"] = s.step
@@ -532,12 +562,12 @@ class ShearRun:
         displacement since the previous history row (1 d50 bins; time-averaged, so contact
         rattling does not count).  A 5 d50 window reads up to about 2x more in thin zones."""
         s, cfg = self.sp.system, self.cfg
-        prev = self.state.get("u_prev")  # (time, x-displacements) at the previous row
-        now = (s.time, s.B.u[:, 0].tolist())
-        self.state["u_prev"] = now
+        prev = self.u_prev  # (time, x-displacements) at the previous row
+        now = (s.time, s.B.u[:, 0].copy())
+        self.u_prev = now
         if prev is None or now[0] <= prev[0]:
             return float("nan")
-        vel = (np.asarray(now[1]) - np.asarray(prev[1])) / (now[0] - prev[0])
+        vel = (now[1] - prev[1]) / (now[0] - prev[0])
         z = s.B.x[:, 2]
         edges = np.arange(0.0, self.sp.top_height() + cfg.d50, cfg.d50)
         idx = np.digitize(z, edges) - 1
@@ -711,6 +741,15 @@ DT_RETRY_FACTOR = 0.7
 MAX_DT_RETRIES = 2
 
 
+def config_changes(old: dict, cfg: ShearBoxConfig) -> list[str]:
+    """Fields in which ``cfg`` differs from a run folder's stored configuration ``old``;
+    fields added to ShearBoxConfig since the folder was written count as their defaults."""
+    new = json.loads(json.dumps(cfg.to_dict()))
+    defaults = json.loads(json.dumps(ShearBoxConfig().to_dict()))
+    old = {**{k: v for k, v in defaults.items() if k not in old}, **old}
+    return sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+
+
 def run_shear(cfg: ShearBoxConfig, folder, resume: bool = False, log=print, progress: bool = True,
               specimen_folder=None) -> dict:
     """Prepare (or load) the specimen, shear it and write the run folder; returns stats.
@@ -735,9 +774,8 @@ def run_shear(cfg: ShearBoxConfig, folder, resume: bool = False, log=print, prog
     os.makedirs(folder, exist_ok=True)
     cfg_path = os.path.join(folder, "config.json")
     if resume and os.path.exists(cfg_path):
-        old = read_json(cfg_path)["config"]
-        if old != json.loads(json.dumps(cfg.to_dict())):
-            diff = sorted(k for k in old if old.get(k) != cfg.to_dict().get(k))
+        diff = config_changes(read_json(cfg_path)["config"], cfg)
+        if diff:
             raise ValueError(f"{folder}: --resume with a different configuration "
                              f"(changed: {', '.join(diff)})")
     atomic_write_json(cfg_path, resolved_config(cfg, config=cfg.to_dict()))
@@ -747,8 +785,7 @@ def run_shear(cfg: ShearBoxConfig, folder, resume: bool = False, log=print, prog
         meta = read_json(os.path.join(folder, "checkpoint.json"))
         sp = load_specimen(folder, cfg, name="checkpoint", meta=meta["specimen"])
         run = ShearRun(sp, folder, log, progress)
-        run.state = meta["state"]
-        run.X0 = np.asarray(meta["X0"])
+        run.restore(meta["state"], System.load_extra(ckpt), legacy=meta)
         history = History.resume(os.path.join(folder, "history.csv"), sp.system.step,
                                  columns=HISTORY_COLUMNS)
         return sp, run, history
@@ -783,10 +820,9 @@ def run_shear(cfg: ShearBoxConfig, folder, resume: bool = False, log=print, prog
 
     def checkpoint():
         # the engine state first, then the bookkeeping that refers to it (both atomic)
-        s.save(os.path.join(folder, "checkpoint.npz"))
+        s.save(os.path.join(folder, "checkpoint.npz"), extra=run.checkpoint_arrays())
         atomic_write_json(os.path.join(folder, "checkpoint.json"),
-                          {"specimen": _specimen_meta(sp), "state": run.state, "X0": run.X0.tolist(),
-                           "step": s.step})
+                          {"specimen": _specimen_meta(sp), "state": run.state, "step": s.step})
         atomic_write_json(os.path.join(folder, "progress.json"),
                           {"u_x": run.u_x(), "step": s.step, "stage": "shear"})
 
