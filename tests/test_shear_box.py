@@ -383,12 +383,14 @@ def test_shear_acceptance_checks_on_synthetic_sweeps(tmp_path, capsys):
     assert acc.main([str(tmp_path / "none")]) == 2
 
 
-def test_resume_compares_configs_with_new_fields_at_their_defaults():
+def test_resume_compares_configs_with_new_fields_at_their_legacy_values():
     cfg = sb.make_config("quick", Rn=0.5)
     stored = json.loads(json.dumps(cfg.to_dict()))
     assert sb.config_changes(stored, cfg) == []
-    del stored["servo_vmax_factor"]          # a folder written before the field existed
-    assert sb.config_changes(stored, cfg) == []
+    # a folder written before the field existed ran with the servo limited to 1 v
+    del stored["servo_vmax_factor"]
+    assert cfg.servo_vmax_factor == 5.0
+    assert sb.config_changes(stored, cfg) == ["servo_vmax_factor"]
     assert sb.config_changes(stored, sb.make_config("quick", Rn=0.5, overrides={
-        "servo_vmax_factor": 5.0})) == ["servo_vmax_factor"]
-    assert sb.config_changes(stored, sb.make_config("quick", Rn=1.0)) == ["Rn"]
+        "servo_vmax_factor": 1.0})) == []
+    assert sb.config_changes(stored, sb.make_config("quick", Rn=1.0)) == ["Rn", "servo_vmax_factor"]

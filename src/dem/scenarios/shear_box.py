@@ -87,7 +87,7 @@ class ShearBoxConfig:
     prep_steps: int = 1000  #: damped steps per growth increment / equilibration block
     prep_max_blocks: int = 60
     servo_gain: float = 0.2
-    servo_vmax_factor: float = 1.0  #: top servo speed limit while shearing, in shear velocities
+    servo_vmax_factor: float = 5.0  #: top servo speed limit while shearing, in shear velocities
     dt_safety: float = 0.5
     history_du: float = 5e-5
     snapshot_du: float = 1e-3
@@ -741,11 +741,17 @@ DT_RETRY_FACTOR = 0.7
 MAX_DT_RETRIES = 2
 
 
+#: values that reproduce run folders written before a field existed (else: the default)
+LEGACY_VALUES = {"servo_vmax_factor": 1.0}   # before 2026-12-17 the limit was the shear velocity
+
+
 def config_changes(old: dict, cfg: ShearBoxConfig) -> list[str]:
     """Fields in which ``cfg`` differs from a run folder's stored configuration ``old``;
-    fields added to ShearBoxConfig since the folder was written count as their defaults."""
+    fields added to ShearBoxConfig since the folder was written count as the value that
+    reproduces it (:data:`LEGACY_VALUES`, else the default)."""
     new = json.loads(json.dumps(cfg.to_dict()))
     defaults = json.loads(json.dumps(ShearBoxConfig().to_dict()))
+    defaults.update(LEGACY_VALUES)
     old = {**{k: v for k, v in defaults.items() if k not in old}, **old}
     return sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
 
@@ -776,8 +782,10 @@ def run_shear(cfg: ShearBoxConfig, folder, resume: bool = False, log=print, prog
     if resume and os.path.exists(cfg_path):
         diff = config_changes(read_json(cfg_path)["config"], cfg)
         if diff:
+            hint = "".join(f" --set {k}={LEGACY_VALUES[k]:g}" for k in diff if k in LEGACY_VALUES)
             raise ValueError(f"{folder}: --resume with a different configuration "
-                             f"(changed: {', '.join(diff)})")
+                             f"(changed: {', '.join(diff)})"
+                             + (f"; this folder predates the field: resume with{hint}" if hint else ""))
     atomic_write_json(cfg_path, resolved_config(cfg, config=cfg.to_dict()))
     ckpt = os.path.join(folder, "checkpoint.npz")
     t_start = time.time()
