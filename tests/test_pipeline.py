@@ -200,6 +200,13 @@ def test_case_folder_with_other_settings_is_refused(tmp_path):
     with pytest.raises(ValueError, match=r"spheres_rn1 was run with other settings \(changed: "
                                          r"residual, u_max\)"):
         run_pipeline(s, log=lambda *a: None, dem_runner=never)
+    assert not (out / "pipeline.json").exists()   # refused before anything was recorded
+    # a folder written before servo_vmax_factor existed ran with the factor 1
+    old = make_config("tiny", 1.0, "spheres").to_dict()
+    del old["servo_vmax_factor"]
+    (case / "config.json").write_text(json.dumps({"config": old}))
+    with pytest.raises(ValueError, match=r"\(changed: servo_vmax_factor\)"):
+        run_pipeline(s, log=lambda *a: None, dem_runner=never)
 
 
 @pytest.mark.parametrize("args, words", [

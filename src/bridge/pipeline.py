@@ -269,8 +269,9 @@ def check_case_config(folder: Path, cfg) -> None:
         old = _read_json(p)["config"]
     except (OSError, KeyError, TypeError, json.JSONDecodeError):
         return
-    new = json.loads(json.dumps(cfg.to_dict()))
-    diff = sorted(k for k in set(old) | set(new) if k != "threads" and old.get(k) != new.get(k))
+    from dem.scenarios.shear_box import config_changes
+
+    diff = [k for k in config_changes(old, cfg) if k != "threads"]
     if diff:
         raise ValueError(f"{folder} was run with other settings (changed: {', '.join(diff)}); "
                          "use another -o folder or remove that case folder")
@@ -685,6 +686,10 @@ def run_pipeline(s: Settings, log=print, dem_runner=None) -> Summary:
     t0 = time.time()
     s.root.mkdir(parents=True, exist_ok=True)
     with _Lock(s.root):
+        from dem.scenarios.shear_box import make_config
+
+        for m, rn, folder in dem_cases(s):    # refuse mixed case folders before recording
+            check_case_config(folder, make_config(s.preset, rn, m, dict(s.overrides)))
         check_and_record_settings(s)
         dem = run_dem(s, log, dem_runner)
         fit = {m: fit_model(s, m, log) for m in s.models}
