@@ -49,5 +49,5 @@ def summary_line(stats: dict, folder) -> str:
     return (f"{folder}: {c['model']} R_n={c['Rn']:g} e0={c['e0']:.3f} phi_peak={f(r['phi_peak_deg'], '.1f')} "
             f"phi_res={f(r['phi_res_deg'], '.1f')} deg eps_v_res={r['eps_v_res'] * 100:.2f}% "
             f"B={f(r['B'], '.2f')} A={f(r['A'], '.3f')} C={f(r['C'], '.2f')} "
-            f"t_s={f(r['t_s_d50'], '.1f')} d50 I_max={r['inertial_number_max']:.2g} "
+            f"t_s={f(r['t_s_d50'], '.1f')} d50 I_max={r['inertial_number_max']:.3g} "
             f"({stats['run']['wall_clock_s']:.0f} s)")
