@@ -323,8 +323,7 @@ def run_dem(s: Settings, log=print, runner=None) -> StageLog:
     ov = dict(s.overrides)
     todo = []
     for m, rn, folder in dem_cases(s):
-        cfg = make_config(s.preset, rn, m, ov)        # validates every case before any runs
-        check_case_config(folder, cfg)
+        cfg = make_config(s.preset, rn, m, ov)        # (run_pipeline checked the folders)
         if (folder / "stats.json").exists():
             st.skipped.append(folder.name)
             log(f"dem  {folder.name}: finished, skipped")
@@ -688,8 +687,9 @@ def run_pipeline(s: Settings, log=print, dem_runner=None) -> Summary:
     with _Lock(s.root):
         from dem.scenarios.shear_box import make_config
 
-        for m, rn, folder in dem_cases(s):    # refuse mixed case folders before recording
-            check_case_config(folder, make_config(s.preset, rn, m, dict(s.overrides)))
+        for m, rn, folder in dem_cases(s):    # validate every case, and refuse mixed case
+            check_case_config(folder, make_config(s.preset, rn, m, dict(s.overrides)))  # folders,
+        # before anything is recorded or run
         check_and_record_settings(s)
         dem = run_dem(s, log, dem_runner)
         fit = {m: fit_model(s, m, log) for m in s.models}

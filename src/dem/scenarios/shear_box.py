@@ -336,6 +336,15 @@ def build_specimen(cfg: ShearBoxConfig, progress=None) -> Specimen:
     return sp
 
 
+def e0_band_note(e0: float, target: float, tol: float) -> str:
+    """Empty inside target +- tol, else why the preparation ended outside (for the log)."""
+    if abs(e0 - target) <= tol:
+        return ""
+    return (f"; outside e0 +- e0_tol = {target} +- {tol}"
+            + (": the packing stalled above it" if e0 > target else
+               ": it compacted past the band within one block (lower prep_steps)"))
+
+
 def _servo_top(sp: Specimen, vmax: float):
     cfg = sp.cfg
     sp.system.set_servo(sp.top, (0, 0, 1), cfg.sigma_n * cfg.area, gain=cfg.servo_gain, vmax=vmax)
@@ -419,13 +428,9 @@ def prepare(cfg: ShearBoxConfig, log=print) -> Specimen:
                     "prep_wall_s": time.time() - t0, "prep_steps": s.step,
                     "z_top0": sp.top_height()})
     e0 = sp.info["e0"]
-    band = "" if abs(e0 - cfg.e0) <= cfg.e0_tol else (
-        f"; outside e0 +- e0_tol = {cfg.e0} +- {cfg.e0_tol}"
-        + (": the packing stalled above it" if e0 > cfg.e0 else
-           ": it compacted past the band within one block (lower prep_steps)"))
     log(f"  specimen: {sp.info['n_grains']} grains, e0 = {e0:.4f} "
         f"(target {cfg.e0}), height {sp.top_height() * 1e3:.3f} mm, {time.time() - t0:.0f} s"
-        + band)
+        + e0_band_note(e0, cfg.e0, cfg.e0_tol))
     return sp
 
 

@@ -271,11 +271,10 @@ class Triaxial:
                 break
         self.e0 = self.void_ratio()
         self.trace = trace
-        band = "" if abs(self.e0 - cfg.e0) <= cfg.e0_tol else (
-            f"; outside e0 +- e0_tol = {cfg.e0} +- {cfg.e0_tol}"
-            + (": the packing stalled above it" if self.e0 > cfg.e0 else
-               ": it compacted past the band within one block (lower prep_steps)"))
-        log(f"  specimen: {self.n} grains, e0 = {self.e0:.4f} (target {cfg.e0}){band}")
+        from .shear_box import e0_band_note
+
+        log(f"  specimen: {self.n} grains, e0 = {self.e0:.4f} (target {cfg.e0})"
+            + e0_band_note(self.e0, cfg.e0, cfg.e0_tol))
 
     def compress(self, history, log=print, progress=None):
         """Axial compression at constant velocity to eps1_max; lateral servos at sigma_c."""
