@@ -394,3 +394,19 @@ def test_resume_compares_configs_with_new_fields_at_their_legacy_values():
     assert sb.config_changes(stored, sb.make_config("quick", Rn=0.5, overrides={
         "servo_vmax_factor": 1.0})) == []
     assert sb.config_changes(stored, sb.make_config("quick", Rn=1.0)) == ["Rn", "servo_vmax_factor"]
+
+
+def test_sweep_refuses_a_finished_case_run_with_other_settings(tmp_path, capsys):
+    """A finished case of other settings would be skipped silently and mixed into the sweep."""
+    from bridge.cli import main
+
+    case = tmp_path / "spheres_rn0.5"
+    case.mkdir()
+    old = sb.make_config("tiny", 0.5, "spheres").to_dict()
+    del old["servo_vmax_factor"]                      # written before the field: factor 1
+    (case / "config.json").write_text(json.dumps({"config": old}))
+    (case / "stats.json").write_text("{}")
+    assert main(["sweep", "--rn", "0.5", "--model", "spheres", "--preset", "tiny",
+                 "-o", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "changed: servo_vmax_factor" in err[0]

@@ -106,7 +106,13 @@ def run(args) -> int:
     for m in models:  # validate every case before starting any
         for rn in rns:
             make_config(args.preset, rn, m, ov)
+    from pathlib import Path
+
+    from bridge.pipeline import check_case_config
+
     todo, done = [], []
+    for m, rn, folder in cases(rns, models, args.output):   # no mixed settings in one sweep
+        check_case_config(Path(folder), make_config(args.preset, rn, m, ov))
     for m, rn, folder in cases(rns, models, args.output):
         (done if os.path.exists(os.path.join(folder, "stats.json")) else todo).append((m, rn, folder))
     for _, _, folder in done:
