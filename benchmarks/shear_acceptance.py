@@ -13,11 +13,16 @@ the issue's checks:
 * phi_peak non-decreasing and B non-increasing over R_n = 0.01, 0.1, 0.25, 0.5, 1.0;
 * the measured zone inertial number I <= 1e-3 (every history row) in every run.
 
+The table also gives the largest |sigma_n error| of the top servo while shearing
+(``sigma_n_err_max`` of stats.json, or read from history.csv for runs of before that
+field): the issue asks for it to be reported, without a bound.
+
 Exit status 0 when every check of every model found holds, 1 otherwise (2: no runs).
 """
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import math
 import os
@@ -35,8 +40,23 @@ def load(root: str) -> dict[str, dict[float, dict]]:
             with open(p) as f:
                 st = json.load(f)
             c = st["config"]
+            st["_folder"] = os.path.join(root, name)
             out.setdefault(c["model"], {})[float(c["Rn"])] = st
     return out
+
+
+def sigma_n_err_max(folder: str, st: dict) -> float:
+    """Largest |sigma_n error| (fraction) while shearing: stats.json, else history.csv."""
+    v = st["results"].get("sigma_n_err_max")
+    if v is not None:
+        return float(v)
+    p = os.path.join(folder, "history.csv")
+    if not os.path.isfile(p):
+        return float("nan")
+    with open(p, newline="") as f:
+        errs = [abs(float(row["sigma_n_err"])) for row in csv.DictReader(f)
+                if float(row["u_x"]) > 0]
+    return max(errs) if errs else float("nan")
 
 
 def checks(runs: dict[float, dict]) -> list[tuple[str, bool, str]]:
@@ -87,8 +107,9 @@ def table(model: str, runs: dict[float, dict]) -> str:
         return "–" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
 
     lines = [f"| {model} R_n | φ_peak ours / paper ° | φ_res ours / paper ° | ε_v,res ours / paper % "
-             "| B ours / paper | A ours / paper | t_s/d50 ours / paper | I_max | e0 | grains | wall s |",
-             "|---" * 11 + "|"]
+             "| B ours / paper | A ours / paper | t_s/d50 ours / paper | I_max | |σ_n err| max % "
+             "| e0 | grains | wall s |",
+             "|---" * 12 + "|"]
     for rn in sorted(runs, reverse=True):
         st = runs[rn]
         x, c, run = st["results"], st["config"], st["run"]
@@ -98,7 +119,8 @@ def table(model: str, runs: dict[float, dict]) -> str:
             f"| {f(x['phi_res_deg'], '.1f')} / {pv('phi_res_deg', rn)} "
             f"| {100 * x['eps_v_res']:.2f} / {'–' if ev_p is None else f'{100 * ev_p:g}'} "
             f"| {f(x['B'], '.4f')} / {pv('B', rn)} | {f(x['A'], '.3f')} / {pv('A', rn)} "
-            f"| {f(x['t_s_d50'], '.1f')} / {pv('t_s_d50', rn)} | {x['inertial_number_max']:.2g} "
+            f"| {f(x['t_s_d50'], '.1f')} / {pv('t_s_d50', rn)} | {x['inertial_number_max']:.3g} "
+            f"| {f(100 * sigma_n_err_max(st.get('_folder', ''), st), '.1f')} "
             f"| {c['e0']:.3f} | {run['grains']} | {run['wall_clock_s']:.0f} |")
     return "\n".join(lines)
 

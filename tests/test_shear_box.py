@@ -163,6 +163,19 @@ def test_tiny_run_folder_and_stats_contract(tiny_run):
     assert abs(r["sigma_n_err_res"]) < 0.4
 
 
+def test_sigma_n_err_max_is_the_largest_shearing_row(tiny_run):
+    from dem.io import read_history
+
+    # the row at u_x = 0 (before the box moves) does not count; signs do not matter
+    assert sb.max_sigma_n_error([0.0, 1e-4, 2e-4, 3e-4], [0.9, -0.05, 0.2, -0.3]) == 0.3
+    assert np.isnan(sb.max_sigma_n_error([0.0], [0.5]))
+    cfg, root, stats = tiny_run
+    h = read_history(root / "a" / "history.csv")
+    u, e = np.asarray(h["u_x"], float), np.asarray(h["sigma_n_err"], float)
+    assert stats["results"]["sigma_n_err_max"] == pytest.approx(np.max(np.abs(e[u > 0])))
+    assert stats["results"]["sigma_n_err_max"] >= abs(stats["results"]["sigma_n_err_res"])
+
+
 def test_history_rows_end_without_a_sliver_and_I_max_skips_old_slivers(tiny_run):
     """The last row used to span the few dozen steps left over (62 of 4889 steps in the
     spheres quick runs), where rattling read I 1.7x too high; now every row spans at
@@ -369,8 +382,14 @@ def test_shear_acceptance_checks_on_synthetic_sweeps(tmp_path, capsys):
                 "run": {"grains": 1850, "wall_clock_s": 400.0}}))
 
     write(tmp_path / "ok", good)
+    # sigma_n error column: from stats.json, else from history.csv (runs before the field)
+    st = tmp_path / "ok" / "spheres_rn1" / "stats.json"
+    st.write_text(st.read_text().replace('"A": 0.1,', '"A": 0.1, "sigma_n_err_max": 0.034,'))
+    (tmp_path / "ok" / "spheres_rn0.5" / "history.csv").write_text(
+        "u_x,sigma_n_err\n0.0,0.9\n0.001,-0.125\n0.002,0.02\n")
     assert acc.main([str(tmp_path / "ok"), "--json", str(tmp_path / "ok.json")]) == 0
     out = capsys.readouterr().out
+    assert "| 0.0009 | 3.4 |" in out and "| 0.0008 | 12.5 |" in out
     assert "| 0.5 | 44.8 / 44 | 32.2 / 32 |" in out and "FAIL" not in out
     assert json.loads((tmp_path / "ok.json").read_text())["all_pass"] is True
     bad = dict(good)

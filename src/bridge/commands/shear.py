@@ -40,6 +40,11 @@ def run(args) -> int:
     return 0
 
 
+def _err_max(r: dict) -> str:
+    v = r.get("sigma_n_err_max")      # absent in stats of before 2026-12-17
+    return "" if v is None else f"|sigma_n err|max={100 * v:.1f}% "
+
+
 def summary_line(stats: dict, folder) -> str:
     r, c = stats["results"], stats["config"]
 
@@ -50,4 +55,5 @@ def summary_line(stats: dict, folder) -> str:
             f"phi_res={f(r['phi_res_deg'], '.1f')} deg eps_v_res={r['eps_v_res'] * 100:.2f}% "
             f"B={f(r['B'], '.2f')} A={f(r['A'], '.3f')} C={f(r['C'], '.2f')} "
             f"t_s={f(r['t_s_d50'], '.1f')} d50 I_max={r['inertial_number_max']:.3g} "
+            f"{_err_max(r)}"
             f"({stats['run']['wall_clock_s']:.0f} s)")

@@ -728,6 +728,14 @@ def max_zone_inertial_number(step, inertial_number) -> float:
     return float(np.nanmax(I[ok])) if ok.any() else float("nan")
 
 
+def max_sigma_n_error(u_x, sigma_n_err) -> float:
+    """Largest |sigma_n error| (a fraction of sigma_n) over the history rows taken while
+    shearing (u_x > 0); nan without such rows."""
+    u, e = np.asarray(u_x, float), np.abs(np.asarray(sigma_n_err, float))
+    sel = (u > 0) & np.isfinite(e)
+    return float(np.max(e[sel])) if sel.any() else float("nan")
+
+
 def _saw_profile(cfg: ShearBoxConfig):
     """z_b(x) of the bottom saw-tooth (valleys at x = k s_g)."""
     sg = cfg.s_g_d50 * cfg.d50
@@ -988,6 +996,7 @@ def _finish(run: ShearRun, folder, wall_s: float) -> dict:
                                                               *cfg.residual)[0]),
             "sigma_n_err_res": float(measure.residual_mean(u, np.asarray(h["sigma_n_err"]),
                                                            *cfg.residual)[0]),
+            "sigma_n_err_max": max_sigma_n_error(u, h["sigma_n_err"]),
             "leaked_grains": int(np.max(h["leaked"])) if len(h["leaked"]) else 0,
             "interface_grains": p["n_interface"],
         },
