@@ -9,7 +9,9 @@ eps_v, and the reported A, B, t_s), with the wall-clock time and grains of each 
 the issue's checks:
 
 * R_n = 0.01: phi_peak and phi_res = 18 +- 1.5 deg, B >= 0.95, t_s <= 2 d50;
-* R_n = 1.0: 40 <= phi_peak <= 55, 28 <= phi_res <= 38, eps_v,res > 0, B <= 0.2, t_s >= 6 d50;
+* R_n = 1.0: 40 <= phi_peak <= 55, 28 <= phi_res <= 38, eps_v,res > 0, B <= 0.2, t_s >= 6 d50
+  (where the rotation stays above 5 % of its maximum up to the top cell, t_s is null
+  and ``t_s_min_d50``, the top cell's height, is the lower bound the check uses);
 * phi_peak non-decreasing and B non-increasing over R_n = 0.01, 0.1, 0.25, 0.5, 1.0;
 * the measured zone inertial number I <= 1e-3 (every history row) in every run.
 
@@ -80,7 +82,13 @@ def checks(runs: dict[float, dict]) -> list[tuple[str, bool, str]]:
         res.append(("R_n 1: 28 <= phi_res <= 38 deg", 28 <= rs <= 38, f"{rs:.2f}"))
         res.append(("R_n 1: dilatant (eps_v,res > 0)", ev > 0, f"{100 * ev:.2f} %"))
         res.append(("R_n 1: B <= 0.2", B <= 0.2, f"{B:.4f}"))
-        res.append(("R_n 1: t_s >= 6 d50", ts >= 6, f"{ts:.1f}"))
+        ts_lo = r(1.0, "t_s_min_d50") if "t_s_min_d50" in runs[1.0]["results"] else math.nan
+        if math.isnan(ts) and not math.isnan(ts_lo):
+            # omega stays above 5 % of its maximum up to the top cell: t_s >= that height
+            res.append(("R_n 1: t_s >= 6 d50", ts_lo >= 6,
+                        f">= {ts_lo:.1f} (rotation above 5 % of its max up to the top cell)"))
+        else:
+            res.append(("R_n 1: t_s >= 6 d50", ts >= 6, f"{ts:.1f}"))
     have = [rn for rn in ORDER if rn in runs]
     if len(have) == len(ORDER):
         pk = [r(rn, "phi_peak_deg") for rn in ORDER]
@@ -94,6 +102,14 @@ def checks(runs: dict[float, dict]) -> list[tuple[str, bool, str]]:
     res.append(("I <= 1e-3 in every run", all(v <= 1e-3 for v in Imax.values()),
                 f"max {Imax[worst]:.3g} at R_n {worst:g}"))
     return res
+
+
+def _ts(x: dict) -> str:
+    """t_s [d50], or '>= t_s_min' where the rotation never falls to 5 % below the top."""
+    if x.get("t_s_d50") is not None:
+        return f"{x['t_s_d50']:.1f}"
+    lo = x.get("t_s_min_d50")
+    return "–" if lo is None else f"≥ {lo:.1f}"
 
 
 def table(model: str, runs: dict[float, dict]) -> str:
@@ -119,7 +135,7 @@ def table(model: str, runs: dict[float, dict]) -> str:
             f"| {f(x['phi_res_deg'], '.1f')} / {pv('phi_res_deg', rn)} "
             f"| {100 * x['eps_v_res']:.2f} / {'–' if ev_p is None else f'{100 * ev_p:g}'} "
             f"| {f(x['B'], '.4f')} / {pv('B', rn)} | {f(x['A'], '.3f')} / {pv('A', rn)} "
-            f"| {f(x['t_s_d50'], '.1f')} / {pv('t_s_d50', rn)} | {x['inertial_number_max']:.3g} "
+            f"| {_ts(x)} / {pv('t_s_d50', rn)} | {x['inertial_number_max']:.3g} "
             f"| {f(100 * sigma_n_err_max(st.get('_folder', ''), st), '.1f')} "
             f"| {c['e0']:.3f} | {run['grains']} | {run['wall_clock_s']:.0f} |")
     return "\n".join(lines)

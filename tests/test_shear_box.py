@@ -400,6 +400,18 @@ def test_shear_acceptance_checks_on_synthetic_sweeps(tmp_path, capsys):
     assert "FAIL  phi_peak non-decreasing" in out and "FAIL  I <= 1e-3" in out
     assert "PASS  B non-increasing" in out and "PASS  R_n 1: B <= 0.2" in out
     assert acc.main([str(tmp_path / "none")]) == 2
+    # R_n = 1 with the rotation above 5 % up to the top cell: t_s null, its lower bound counts
+    top = dict(good)
+    top[1.0] = (46.7, 32.0, 0.074, 0.0014, None, 9e-4)
+    write(tmp_path / "top", top)
+    st = tmp_path / "top" / "spheres_rn1" / "stats.json"
+    st.write_text(st.read_text().replace('"t_s_d50": null', '"t_s_d50": null, "t_s_min_d50": 20.5'))
+    assert acc.main([str(tmp_path / "top")]) == 0
+    out = capsys.readouterr().out
+    assert "| ≥ 20.5 / – |" in out and "PASS  R_n 1: t_s >= 6 d50: >= 20.5" in out
+    write(tmp_path / "top_nobound", top)                 # no bound recorded: fails
+    assert acc.main([str(tmp_path / "top_nobound")]) == 1
+    assert "FAIL  R_n 1: t_s >= 6 d50: nan" in capsys.readouterr().out
 
 
 def test_resume_compares_configs_with_new_fields_at_their_legacy_values():
