@@ -24,7 +24,6 @@ Exit status 0 when every check of every model found holds, 1 otherwise (2: no ru
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import os
@@ -55,10 +54,11 @@ def sigma_n_err_max(folder: str, st: dict) -> float:
     p = os.path.join(folder, "history.csv")
     if not os.path.isfile(p):
         return float("nan")
-    with open(p, newline="") as f:
-        errs = [abs(float(row["sigma_n_err"])) for row in csv.DictReader(f)
-                if float(row["u_x"]) > 0]
-    return max(errs) if errs else float("nan")
+    from dem.io import read_history
+    from dem.scenarios.shear_box import max_sigma_n_error
+
+    h = read_history(p)
+    return max_sigma_n_error(h["u_x"], h["sigma_n_err"])
 
 
 def checks(runs: dict[float, dict]) -> list[tuple[str, bool, str]]:

@@ -7,7 +7,6 @@ E_c/3, see ytriax.py) prints phi_max, eps1 at phi_max, E50 and eps_v at eps1 = 8
 beside dembc's runs of the same seed (``clumps_base_s<N>``, ``clumps_E_c3_s<N>`` of
 benchmarks/triax_sensitivity.py), all cut at eps1 = 8 %, and the E_c/3 changes.
 """
-import csv
 import glob
 import os
 import sys
@@ -26,9 +25,9 @@ def measures(h):
 
 
 def dembc(folder):
-    (f,) = glob.glob(os.path.join(folder, "sc*", "history.csv"))
-    rows = list(csv.DictReader(open(f)))
-    return np.array([[float(r[k]) for k in ("eps1", "eps_v", "sigma1", "sigma3")] for r in rows])
+    (run,) = glob.glob(os.path.join(folder, "sc*"))
+    h = T.read_run(run).history
+    return np.column_stack([h.eps1, h.eps_v, h.sigma1, h.sigma3])
 
 
 def main(argv=None):

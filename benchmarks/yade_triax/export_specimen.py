@@ -4,10 +4,12 @@ import os
 import sys
 
 import numpy as np
+
+from dem.scenarios import triaxial as tx
+
 OUT = sys.argv[1] if len(sys.argv) > 1 else "runs/yade_triax"
 SEED = int(sys.argv[2]) if len(sys.argv) > 2 else 3
 os.makedirs(OUT, exist_ok=True)
-from dem.scenarios import triaxial as tx
 cfg = tx.make_config("quick", model="clumps", sigma_c=200e3, overrides={"seed": SEED})
 t = tx.Triaxial(cfg)
 t.consolidate()
@@ -15,9 +17,10 @@ s = t.s
 M, B = s.M, s.B
 np.savez(os.path.join(OUT, "specimen.npz"), x=M.x, rad=M.rad, body=M.body, bx=B.x, bm=B.m, dt=s.dt)
 W, D, H = t.dims()
-json.dump({"walls": {n: t.pos(n) for n in tx.WALLS}, "dims": [W, D, H], "e0": t.e0,
-           "strain_rate": cfg.strain_rate, "dt": s.dt, "E_c": cfg.E_c, "nu_c": cfg.nu_c,
-           "mu": cfg.grain_friction, "density": cfg.density, "damping": cfg.damping,
-           "sigma_c": cfg.sigma_c, "grain_volume": t.grain_volume, "n": t.n},
-          open(os.path.join(OUT, "specimen.json"), "w"), indent=1)
+with open(os.path.join(OUT, "specimen.json"), "w") as f:
+    json.dump({"walls": {n: t.pos(n) for n in tx.WALLS}, "dims": [W, D, H], "e0": t.e0,
+               "strain_rate": cfg.strain_rate, "dt": s.dt, "E_c": cfg.E_c, "nu_c": cfg.nu_c,
+               "mu": cfg.grain_friction, "density": cfg.density, "damping": cfg.damping,
+               "sigma_c": cfg.sigma_c, "grain_volume": t.grain_volume, "n": t.n},
+              f, indent=1)
 print("e0", t.e0, "dims", W, D, H, "dt", s.dt, "mu", cfg.grain_friction)

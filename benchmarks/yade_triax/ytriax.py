@@ -48,8 +48,8 @@ def servo():
         v = [0, 0, 0]
         if n in SERVO:
             F = abs(O.forces.f(ids[n])[AX[n]]); Ft = sp['sigma_c'] * area[n]
-            s = 1                            # right, back, top: outward is +axis
-            v[AX[n]] = s * 0.3 * (F - Ft) / (kw(n) * 10 * O.dt)
+            # right, back, top: outward is +axis (the servo runs every 10 steps)
+            v[AX[n]] = 0.3 * (F - Ft) / (kw(n) * 10 * O.dt)
             vmax = 0.05 * sp['dims'][0] / (O.dt * 2e4)
             v[AX[n]] = max(-vmax, min(vmax, v[AX[n]]))
         elif n == 'top':

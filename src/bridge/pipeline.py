@@ -687,9 +687,10 @@ def run_pipeline(s: Settings, log=print, dem_runner=None) -> Summary:
     with _Lock(s.root):
         from dem.scenarios.shear_box import make_config
 
-        for m, rn, folder in dem_cases(s):    # validate every case, and refuse mixed case
-            check_case_config(folder, make_config(s.preset, rn, m, dict(s.overrides)))  # folders,
-        # before anything is recorded or run
+        # validate every case and refuse case folders of other settings before anything
+        # is recorded or run
+        for m, rn, folder in dem_cases(s):
+            check_case_config(folder, make_config(s.preset, rn, m, dict(s.overrides)))
         check_and_record_settings(s)
         dem = run_dem(s, log, dem_runner)
         fit = {m: fit_model(s, m, log) for m in s.models}
