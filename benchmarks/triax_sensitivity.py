@@ -41,8 +41,15 @@ def main(argv=None) -> int:
     ap.add_argument("--preset", default="quick")
     ap.add_argument("--sigma-c", default="200e3")
     ap.add_argument("--set", action="append", default=[], help="extra override for every run")
+    ap.add_argument("--variants", default="base,E_c/3,mu*0.8",
+                    help="comma-separated subset of base,E_c/3,mu*0.8 (base is always run)")
     ap.add_argument("-o", "--output", default="runs/sensitivity")
     a = ap.parse_args(argv)
+    known = variants(a.model)
+    chosen = ["base"] + [v for v in a.variants.split(",") if v and v != "base"]
+    bad = [v for v in chosen if v not in known]
+    if bad:
+        ap.error(f"unknown variant(s) {', '.join(bad)} (valid: {', '.join(known)})")
 
     from bridge.cli import main as dembc
     from bridge.reference import TRIAX_EPS1_PEAK_RANGE, TRIAX_SENSITIVITY
@@ -50,7 +57,9 @@ def main(argv=None) -> int:
     seeds = [int(s) for s in a.seeds.split(",")]
     extra = [x for s in a.set for x in ("--set", s)]
     res: dict[str, dict[int, dict]] = {}
-    for name, ov in variants(a.model).items():
+    for name, ov in known.items():
+        if name not in chosen:
+            continue
         res[name] = {}
         for seed in seeds:
             out = os.path.join(a.output, f"{a.model}_{name.replace('/', '').replace('*', 'x')}_s{seed}")
@@ -77,6 +86,8 @@ def main(argv=None) -> int:
     lines += ["", f"{'change':8} {'quantity':12} {'ours (mean +- sd)':>18} {'paper':>7} {'ratio':>6}  check"]
     summary = {}
     for name, ref in TRIAX_SENSITIVITY.items():
+        if name not in res:
+            continue
         for q, p in ref.items():
             rel = np.array([_rel(res[name][s][q], res["base"][s][q]) for s in seeds])
             m, sd = float(rel.mean()), float(rel.std(ddof=1)) if len(rel) > 1 else 0.0
