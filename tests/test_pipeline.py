@@ -301,3 +301,30 @@ def test_pipeline_and_report_modules_import_light():
             "('numpy', 'numba', 'matplotlib', 'dem', 'cosserat', 'scipy')}))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and r.stdout.strip() == "[]", r.stdout + r.stderr
+
+
+def test_dem_option_reuses_a_sweep_folder_through_a_link(tmp_path, capsys):
+    sweep = tmp_path / "sweep"
+    for rn in (1.0, 0.5, 0.25):
+        write_dem_case(sweep, "spheres", rn, **TINY)
+    out = tmp_path / "out"
+    s = make_settings(out, preset="tiny", rns=(1.0, 0.5, 0.25), models=("spheres",),
+                      overrides={"threads": 1}, dem=sweep)
+    summ = run_pipeline(s, log=lambda *a: None, dem_runner=never)
+    assert summ.failed == 0 and [len(st.skipped) for st in summ.stages][0] == 3
+    assert (out / "dem").is_symlink() and os.path.realpath(out / "dem") == os.path.realpath(sweep)
+    assert not os.path.isabs(os.readlink(out / "dem"))         # the pair can be moved together
+    laws = Laws.read(out / "laws_spheres.json")
+    assert laws.B.params["b"] == pytest.approx(1.3, rel=1e-9)  # the sweep's synthetic B
+    assert json.loads((out / "pipeline.json").read_text())["dem"] == os.path.realpath(sweep)
+    # a second call with the same --dem is a no-op; another folder behind OUT/dem is refused
+    assert run_pipeline(s, log=lambda *a: None, dem_runner=never).report == "skipped"
+    other = tmp_path / "other"
+    other.mkdir()
+    with pytest.raises(ValueError, match="already exists and is not"):
+        run_pipeline(make_settings(out, preset="tiny", rns=(1.0,), models=("spheres",),
+                                   dem=other), log=lambda *a: None, dem_runner=never)
+    assert main(["pipeline", "--preset", "tiny", "--dem", str(tmp_path / "nope"),
+                 "-o", str(tmp_path / "o2")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no such folder" in err[0] and not (tmp_path / "o2").exists()

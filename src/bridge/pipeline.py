@@ -82,6 +82,7 @@ class Settings:
     fe_bc: str = "kinematic"
     material: str = "auto"                          #: auto | plastic | elastic | FILE
     rn_crit: float = 0.75
+    dem: str | None = None                          #: an existing sweep folder for OUT/dem
 
     @property
     def root(self) -> Path:
@@ -97,7 +98,7 @@ class Settings:
 
 
 def make_settings(out, preset="quick", rns=None, models=None, jobs=1, overrides=None,
-                  fe_bc="kinematic", material="auto", rn_crit=0.75) -> Settings:
+                  fe_bc="kinematic", material="auto", rn_crit=0.75, dem=None) -> Settings:
     """Validate the options (ValueError with one line) and fill the preset's defaults."""
     from dem.scenarios.shear_box import PRESETS
 
@@ -129,9 +130,16 @@ def make_settings(out, preset="quick", rns=None, models=None, jobs=1, overrides=
                                 "no such file")
     if os.path.exists(out) and not os.path.isdir(out):
         raise NotADirectoryError(f"-o {out}: exists and is not a folder")
+    if dem is not None:
+        if not os.path.isdir(dem):
+            raise FileNotFoundError(f"--dem {dem}: no such folder (give a dembc sweep -o folder)")
+        if os.path.realpath(dem) == os.path.realpath(out):
+            raise ValueError(f"--dem {dem}: is the output folder itself; give the sweep folder "
+                             "and another -o")
+        dem = os.fspath(dem)
     return Settings(out=os.fspath(out), preset=preset, rns=rns, models=models, jobs=jobs,
                     overrides=dict(overrides or {}), fe_bc=fe_bc, material=material,
-                    rn_crit=float(rn_crit))
+                    rn_crit=float(rn_crit), dem=dem)
 
 
 # ---------------------------------------------------------------------------- helpers
@@ -185,6 +193,22 @@ def _no_threads(ov: dict) -> dict:
     return {k: v for k, v in ov.items() if k != "threads"}
 
 
+def link_dem(s: Settings) -> None:
+    """With ``--dem DIR``: OUT/dem becomes a (relative) symbolic link to DIR, so that every
+    stage and the report read that sweep's case folders (new cases are written there too).
+    An OUT/dem that is something else is refused."""
+    if s.dem is None:
+        return
+    link = s.root / "dem"
+    if os.path.lexists(link):
+        if os.path.realpath(link) == os.path.realpath(s.dem):
+            return
+        raise ValueError(f"{link} already exists and is not {s.dem}; use another -o folder "
+                         "or remove it")
+    os.symlink(os.path.relpath(os.path.realpath(s.dem), os.path.realpath(s.root)), link,
+               target_is_directory=True)
+
+
 # ---------------------------------------------------------------------------- settings file
 def check_and_record_settings(s: Settings) -> None:
     """``OUT/pipeline.json``: refuse a different preset or DEM overrides in an existing
@@ -194,6 +218,9 @@ def check_and_record_settings(s: Settings) -> None:
            "dem_overrides": json.loads(json.dumps(_no_threads(s.overrides))),
            "rn": list(s.rns), "models": list(s.models), "fe_bc": s.fe_bc,
            "material": s.material, "rn_crit": s.rn_crit}
+    link = s.root / "dem"
+    if link.is_symlink():                                   # --dem: the sweep folder used
+        new["dem"] = os.path.realpath(link)
     if path.exists():
         try:
             old = _read_json(path)
@@ -687,6 +714,7 @@ def run_pipeline(s: Settings, log=print, dem_runner=None) -> Summary:
     with _Lock(s.root):
         from dem.scenarios.shear_box import make_config
 
+        link_dem(s)
         # validate every case and refuse case folders of other settings before anything
         # is recorded or run
         for m, rn, folder in dem_cases(s):

@@ -3,12 +3,15 @@
     dembc pipeline --preset quick -o out/                        # about 25 min, 2 cores
     dembc pipeline --preset quick --model clumps,spheres --rn 2,1,0.75,0.5,0.25,0.1,0.01 -o out/
     dembc pipeline --preset paper -o paper/ --jobs 2             # the paper's box (days)
+    dembc pipeline --dem out/dem5 --model clumps,spheres --rn 1,0.5,0.25,0.1,0.01 -o out5/
+                                                   # fit, FE and report of an earlier sweep
 
 Stages (each skipped when its output is up to date; rerun the same command after an
 interruption and it carries on where it stopped):
 
   1. DEM   OUT/dem/<model>_rn<R_n>/   one shear test per case (like dembc sweep);
-                                     unfinished cases resume from their checkpoint
+                                     unfinished cases resume from their checkpoint;
+                                     --dem DIR reuses a sweep folder (OUT/dem links to it)
   2. fit   OUT/laws_<model>.json      from that model's finished runs (like dembc fit);
                                      OUT/fit_<model>.json records the runs and the outcome;
                                      if the fit fails the FE uses eqs 7-9 (the report says so)
@@ -54,6 +57,9 @@ def add_arguments(p):
                         "OUT/material.toml if there, else the sand set S0)")
     p.add_argument("--rn-crit", type=float, default=0.75, metavar="RN",
                    help="fully rough threshold of the fit (default 0.75, the paper's)")
+    p.add_argument("--dem", default=None, metavar="DIR",
+                   help="use the DEM cases of an existing sweep folder (dembc sweep -o DIR): "
+                        "OUT/dem becomes a link to it; missing cases are run into it")
     p.add_argument("-o", "--output", required=True, help="output folder")
 
 
@@ -70,7 +76,7 @@ def run(args) -> int:
             raise ValueError(f"--model {args.model!r}: give clumps, spheres or both")
     s = make_settings(args.output, preset=args.preset, rns=rns, models=models, jobs=args.jobs,
                       overrides=overrides(args.config, args.set), fe_bc=args.fe_bc,
-                      material=args.material, rn_crit=args.rn_crit)
+                      material=args.material, rn_crit=args.rn_crit, dem=args.dem)
     print(f"dembc pipeline: preset {s.preset}, models {','.join(s.models)}, "
           f"R_n {','.join(f'{r:g}' for r in s.rns)} -> {s.out}", flush=True)
     summary = run_pipeline(s, log=lambda *a: print(*a, flush=True))
