@@ -485,3 +485,21 @@ def test_contact_set_wrappers_use_the_documented_fields():
     np.testing.assert_allclose(S[:, 2, 0], [0.5 * R, 0.5 * R])
     r = ms.interface_forces_cs(cs, X, [0, 1], 0, 0.0, 1e-3, D, D50)
     assert (r.n, r.t, r.m) == pytest.approx((F, 0.5, 0.5 * R))
+
+
+def test_core_void_ratio_leaves_out_the_wall_layer():
+    # walled box [0, L]^3 with a simple cubic lattice in its core only: centres from 3a to
+    # L - 3a, so a layer 2a thick along every wall holds no grain.  The core at margin 2a is
+    # the lattice (cell faces at 2a, 4a, ...): e = 6/pi - 1; the whole box is far looser.
+    a, n = 0.25e-3, 8
+    L = 2 * a * (n + 2)
+    c = 3 * a + 2 * a * np.arange(n)
+    xm = np.stack(np.meshgrid(c, c, c, indexing="ij"), -1).reshape(-1, 3)
+    rm = np.full(len(xm), a)
+    e = ms.core_void_ratio((0, 0, 0), (L, L, L), xm, rm, margin=2 * a)
+    assert e == pytest.approx(E_SC, abs=0.015)          # 2 sd of the 2^16-point estimate
+    e_box = ms.void_ratio_box(L ** 3, [len(xm) * 4 / 3 * math.pi * a ** 3])
+    assert e_box == pytest.approx((L ** 3 / (len(xm) * 4 / 3 * math.pi * a ** 3)) - 1)
+    assert e_box > 2 * E_SC                              # (10/8)^3 (1 + e_SC) - 1 = 2.73
+    with pytest.raises(ValueError, match="leaves no core"):
+        ms.core_void_ratio((0, 0, 0), (L, L, L), xm, rm, margin=L / 2)

@@ -27,6 +27,15 @@ def test_lateral_servo_holds_sigma3_within_two_percent(tiny_triax):
     assert h["sigma1"][late].mean() > 1.2 * cfg.sigma_c  # deviatoric load builds up
 
 
+def test_stats_record_the_core_void_ratio_looser_wall_layer_left_out(tiny_triax):
+    import json
+
+    cfg, folder = tiny_triax
+    c = json.loads((folder / "stats.json.partial").read_text())["config"]   # run_triaxial's
+    # next to a flat wall the packing is looser, so the core (1 d50 off every wall) is denser
+    assert 0.3 < c["e0_core"] < c["e0"]
+
+
 def test_triax_command_measures_and_skip(tiny_triax, capsys):
     import json
     import os
@@ -57,6 +66,7 @@ def test_triax_command_measures_and_skip(tiny_triax, capsys):
     (["--sigma-c", "2e5", "--set", "e0=0.2"], "below what the grading"),
     (["--sigma-c", "2e5", "--preset", "huge"], "unknown preset"),
     (["--sigma-c", "2e5", "--set", "model=\"ellipsoids\""], "model"),
+    (["--sigma-c", "2e5", "--set", "e0_measure=\"middle\""], "must be 'box'"),
 ])
 def test_triax_bad_input_exits_2_writes_nothing(tmp_path, capsys, args, match):
     from bridge.cli import main

@@ -42,6 +42,7 @@ class TriaxialConfig:
     size: float = 0.05  #: cube side
     e0: float = 0.53
     e0_tol: float = 0.01
+    e0_measure: str = "box"  #: which e the preparation targets: "box" (whole cube) or "core" (1 d50 off the walls)
     eps1_max: float = 0.15
     inertial_number: float = 1e-3
     damping: float = 0.08
@@ -74,6 +75,9 @@ class TriaxialConfig:
                 raise ValueError(f"{name} = {v} must be > 0")
         if not (math.isfinite(self.prep_E_c) and self.prep_E_c >= 0):
             raise ValueError(f"prep_E_c = {self.prep_E_c} must be >= 0 Pa (0: the test E_c)")
+        if self.e0_measure not in ("box", "core"):
+            raise ValueError(f"e0_measure = {self.e0_measure!r} must be 'box' (the whole cube) or "
+                             "'core' (the cube 1 d50 off its walls)")
         if self.d_min > self.d_max:
             raise ValueError(f"d_min = {self.d_min} m must not exceed d_max = {self.d_max} m")
         if self.size < 4 * self.d_max:
@@ -204,6 +208,14 @@ class Triaxial:
         W, D, H = self.dims()
         return measure.void_ratio_box(W * D * H, [self.grain_volume])
 
+    def core_void_ratio(self, margin: float | None = None) -> float:
+        """Void ratio of the specimen's core, ``margin`` (default d50) off every wall
+        (measure.core_void_ratio): the looser wall layer left out."""
+        lo = (self.pos("left"), self.pos("front"), self.pos("bottom"))
+        hi = (self.pos("right"), self.pos("back"), self.pos("top"))
+        return measure.core_void_ratio(lo, hi, self.s.M.x, self.s.M.rad,
+                                       self.cfg.d50 if margin is None else margin)
+
     def servo(self, names, sigma, vmax, gain=None):
         W, D, H = self.dims()
         area = {"top": W * D, "right": D * H, "back": W * H}
@@ -242,7 +254,7 @@ class Triaxial:
             for k in range(cfg.prep_max_blocks):
                 s.run(cfg.prep_steps)
                 self.update_servo_targets(servos, cfg.sigma_c)
-                e = self.void_ratio()
+                e = self.void_ratio() if cfg.e0_measure == "box" else self.core_void_ratio()
                 es.append(e)
                 sig = np.array(self.stresses())
                 ok = np.all(np.abs(sig / cfg.sigma_c - 1) < 0.02)
@@ -251,7 +263,8 @@ class Triaxial:
                 if e <= cfg.e0 + cfg.e0_tol or (ok and len(es) >= 4 and es[-4] - e < 1e-3):
                     break
             trace.append({"friction_deg": mu, "e": e, "blocks": k + 1})
-            log(f"  consolidation at friction {mu:4.1f} deg: e = {e:.4f}")
+            log(f"  consolidation at friction {mu:4.1f} deg: e = {e:.4f}"
+                + (" (core)" if cfg.e0_measure == "core" else ""))
             if e <= cfg.e0 + cfg.e0_tol:
                 break
         s.set_material(self.grain, friction_deg=cfg.grain_friction, rolling=cfg.model == "spheres")
@@ -270,11 +283,14 @@ class Triaxial:
             if np.all(np.abs(sig / cfg.sigma_c - 1) < 0.01) and s.unbalanced_force() < 0.05:
                 break
         self.e0 = self.void_ratio()
+        self.e0_core = self.core_void_ratio()
         self.trace = trace
         from .shear_box import e0_band_note
 
-        log(f"  specimen: {self.n} grains, e0 = {self.e0:.4f} (target {cfg.e0})"
-            + e0_band_note(self.e0, cfg.e0, cfg.e0_tol))
+        e_t = self.e0 if cfg.e0_measure == "box" else self.e0_core
+        log(f"  specimen: {self.n} grains, e0 = {self.e0:.4f}, core (1 d50 off the walls) "
+            f"{self.e0_core:.4f}; target {cfg.e0} ({cfg.e0_measure})"
+            + e0_band_note(e_t, cfg.e0, cfg.e0_tol))
 
     def compress(self, history, log=print, progress=None):
         """Axial compression at constant velocity to eps1_max; lateral servos at sigma_c."""
@@ -343,7 +359,8 @@ def run_triaxial(cfg: TriaxialConfig, folder, log=print, progress=True) -> dict:
     if bar is not None:
         bar.close()
     stats = {"schema": "dembc.triax_stats", "schema_version": 1,
-             "config": {"model": cfg.model, "sigma_c": cfg.sigma_c, "e0": tx.e0, "d50": cfg.d50,
+             "config": {"model": cfg.model, "sigma_c": cfg.sigma_c, "e0": tx.e0,
+                        "e0_core": tx.e0_core, "d50": cfg.d50,
                         "size": cfg.size, "strain_rate": cfg.strain_rate,
                         "inertial_number": cfg.inertial_number, "resolved": cfg.to_dict()},
              "results": {},
