@@ -107,7 +107,7 @@ def run(args) -> int:
 def table(rows) -> str:
     from bridge.reference import TRIAX_SPHERES_200K as P
 
-    out = [f"{'sigma_c [kPa]':>13} {'e0':>6} {'E [MPa]':>8} {'nu':>6} {'phi_max':>8} {'eps1_pk %':>9} "
+    out = [f"{'sigma_c [kPa]':>13} {'e0':>6} {'core':>6} {'E [MPa]':>8} {'nu':>6} {'phi_max':>8} {'eps1_pk %':>9} "
            f"{'psi':>6} {'phi_res':>8} {'time s':>7}"]
     for folder, st in rows:
         r, c = st["results"], st["config"]
@@ -116,11 +116,13 @@ def table(rows) -> str:
             v = r.get(k)
             return "-" if v is None else format(v * scale, fmt)
 
-        out.append(f"{c['sigma_c'] / 1e3:13g} {c['e0']:6.3f} {f('E', 1e-6):>8} {f('nu', 1, '.3f'):>6} "
+        core = "-" if c.get("e0_core") is None else format(c["e0_core"], ".3f")
+        out.append(f"{c['sigma_c'] / 1e3:13g} {c['e0']:6.3f} {core:>6} {f('E', 1e-6):>8} {f('nu', 1, '.3f'):>6} "
                    f"{f('phi_max_deg'):>8} {f('eps1_peak', 100):>9} {f('psi_deg'):>6} {f('phi_res_deg'):>8} "
                    f"{st['run']['wall_clock_s']:7.0f}")
     out.append(f"paper (spheres with contact moments, 200 kPa, Fig. 5): E {P['E'] / 1e6:g} MPa, "
-               f"nu {P['nu']}, phi_max {P['phi_max_deg']} deg, psi {P['psi_deg']} deg")
+               f"nu {P['nu']}, phi_max {P['phi_max_deg']} deg, psi {P['psi_deg']} deg\n"
+               "(e0: the whole cube; core: 1 d50 off the walls)")
     return "\n".join(out)
 
 
