@@ -128,3 +128,21 @@ def test_prep_E_c_gives_the_same_specimen_with_the_test_stiffness():
     assert b.e0 < a.e0
     with pytest.raises(ValueError, match="prep_E_c"):
         tx.make_config("tiny", "spheres", 2e5, {"prep_E_c": -1.0})
+
+
+def test_e0_measure_core_stops_the_friction_ladder_on_the_core_void_ratio():
+    # tiny spheres cube: the whole-cube e stays near 0.8 (loose wall layer), the core reaches
+    # 0.65 at friction 3 deg; a target of 0.66 +- 0.02 stops there only when measured on the core
+    def prepared(measure):
+        cfg = tx.make_config("tiny", "spheres", 2e5, {"threads": 1, "e0_measure": measure,
+                                                      "e0": 0.66, "e0_tol": 0.02,
+                                                      "prep_friction_deg": (3.0, 0.0)})
+        t = tx.Triaxial(cfg)
+        t.consolidate(log=lambda *a: None)
+        return t
+
+    core, box = prepared("core"), prepared("box")
+    assert [s["friction_deg"] for s in core.trace] == [3.0]
+    assert core.trace[0]["e"] <= 0.68 < box.trace[0]["e"]
+    assert [s["friction_deg"] for s in box.trace] == [3.0, 0.0]      # stalled above the band
+    assert box.e0 > 0.68 and core.e0_core < core.e0

@@ -588,7 +588,7 @@ def core_void_ratio(lo, hi, xm, rm, margin: float, n_points: int = 2 ** 16) -> f
     if not (margin >= 0 and np.all(size > 0)):
         raise ValueError(f"margin {margin} m leaves no core in a {tuple(hi - lo)} m box")
     cells = Cells(np.array([0.5 * (lo + hi)]), size, np.zeros(3))
-    return void_ratio_cells(cells, xm, rm, n_points=n_points)[0].e
+    return float(void_ratio_cells(cells, xm, rm, n_points=n_points)[0].e)
 
 
 # ------------------------------------------------------ coordination number (§7.7)
