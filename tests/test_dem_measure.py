@@ -499,7 +499,8 @@ def test_core_void_ratio_leaves_out_the_wall_layer():
     e = ms.core_void_ratio((0, 0, 0), (L, L, L), xm, rm, margin=2 * a)
     assert e == pytest.approx(E_SC, abs=0.015)          # 2 sd of the 2^16-point estimate
     e_box = ms.void_ratio_box(L ** 3, [len(xm) * 4 / 3 * math.pi * a ** 3])
-    assert e_box == pytest.approx((L ** 3 / (len(xm) * 4 / 3 * math.pi * a ** 3)) - 1)
-    assert e_box > 2 * E_SC                              # (10/8)^3 (1 + e_SC) - 1 = 2.73
+    # the box holds (10/8)^3 lattice cells per grain: e = (10/8)^3 (1 + e_SC) - 1 = 2.73
+    assert e_box == pytest.approx((10 / 8) ** 3 * (1 + E_SC) - 1, rel=1e-12)
+    assert e_box > 2 * E_SC
     with pytest.raises(ValueError, match="leaves no core"):
         ms.core_void_ratio((0, 0, 0), (L, L, L), xm, rm, margin=L / 2)

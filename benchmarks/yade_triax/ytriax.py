@@ -11,6 +11,7 @@
 # EFAC scales E_c (walls too) and re-equilibrates the same packing first (paired specimen).
 # Walls are utils.wall planes (YADE K_n = E_c r at walls; dembc uses 4/3 E_c r: KW=4/3 matches it).
 import json, math, os
+from fractions import Fraction
 import numpy as np
 from yade import utils
 DIR = os.environ.get('DIR', 'runs/yade_triax')
@@ -19,7 +20,7 @@ E, nu, mu = sp['E_c'] * float(os.environ.get('EFAC', '1')), sp['nu_c'], math.rad
 grain = O.materials.append(FrictMat(young=E, poisson=nu, frictionAngle=mu, density=sp['density']))
 # KW: the wall's K_n / (E_c r).  utils.wall gives 1; dembc's planes 4/3 (facet convention):
 # with FrictPhys K_n = 2 E E_w r/(E + E_w), so E_w = KW E/(2 - KW)
-KWF = eval(os.environ.get('KW', '1'))
+KWF = float(Fraction(os.environ.get('KW', '1')))  # '1', '4/3', '1.2'
 TAG = os.environ.get('EFAC', '1') + ('' if KWF == 1 else '_kw%.3f' % KWF)
 wallm = O.materials.append(FrictMat(young=E * KWF / (2 - KWF), poisson=nu, frictionAngle=0.0, density=sp['density']))
 x, rad, body, bm = d['x'], d['rad'], d['body'], d['bm']

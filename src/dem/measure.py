@@ -582,7 +582,7 @@ def core_void_ratio(lo, hi, xm, rm, margin: float, n_points: int = 2 ** 16) -> f
 
     Next to a flat wall the packing is looser (the grains cannot interpenetrate it): in the
     quick triaxial cube (10 d50) the whole-box e of the clumps is 0.54 where the core at
-    1 d50 off the walls is 0.46.  The core value does not depend on the specimen size."""
+    1 d50 off the walls is 0.46 (the wall layer weighs less in larger specimens)."""
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     size = hi - lo - 2.0 * margin
     if not (margin >= 0 and np.all(size > 0)):
