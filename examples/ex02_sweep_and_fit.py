@@ -29,8 +29,7 @@ RN = (0.5, 0.25, 0.1)
 
 
 def main(small: bool = False, out: str | None = None, rns=RN) -> dict:
-    from bridge.commands.fit import report
-    from bridge.laws import fit_laws, points_from_stats
+    from bridge.laws import fit_laws, fit_table, points_from_stats
     from bridge.stats import InterfaceStats
     from dem.scenarios.shear_box import make_config, run_shear
 
@@ -44,7 +43,7 @@ def main(small: bool = False, out: str | None = None, rns=RN) -> dict:
                   log=(lambda *a: None) if small else print)
         runs.append(InterfaceStats.read(folder))          # validates the stats.json contract
     laws = fit_laws(runs)
-    print(report(laws, points_from_stats(runs), f"{len(runs)} clump runs, {preset} preset",
+    print(fit_table(laws, points_from_stats(runs), f"{len(runs)} clump runs, {preset} preset",
                  [os.path.basename(os.path.dirname(r.path)) for r in runs]))
     laws.write(os.path.join(out, "laws.json"))
     a = laws.A.params["a"]

@@ -22,4 +22,7 @@ def test_numba_only_in_plasticity():
         assert uses == (f.name == "plasticity.py"), f.name
     text = (SRC / "plasticity.py").read_text()
     assert "fastmath" not in text.replace("no fastmath", "")
-    assert text.count("@numba.njit(cache=True)") == text.count("@numba.")
+    assert text.count("@numba.njit(**JIT)") == text.count("@numba.")      # one flag set
+    from dembc_common.jit import JIT
+
+    assert JIT["fastmath"] is False and JIT["cache"] is True

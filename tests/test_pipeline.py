@@ -289,7 +289,7 @@ def test_failing_fe_case_is_reported_and_the_rest_goes_on(tmp_path):
     summ2 = run_pipeline(s2, log=lambda *a: None, dem_runner=never)
     assert summ2.failed == 0 and len(summ2.stages[1].ran) == 3
     stamp = json.loads((out / "fe" / "spheres_rn0.5_kinematic" / "pipeline_stamp.json").read_text())
-    assert stamp["argv"][stamp["argv"].index("--material") + 1] == str(good)
+    assert stamp["layer"]["material"] == str(good)
     assert not (out / "fe" / "spheres_rn0.5_kinematic" / "error.txt").exists()
 
 

@@ -329,3 +329,39 @@ def test_without_matplotlib_the_tables_are_still_written(tmp_path, monkeypatch):
     res = stats_of(out, "spheres", 0.5)
     assert md_rows(md_section(md, "2. "), "spheres")[3][2] == f"{res['phi_peak_deg']:.1f}"
     assert not list((out / "report").glob("*.png"))
+
+
+def test_report_package_is_light_and_independent_of_the_pipeline():
+    """bridge.report imports neither the pipeline nor the commands (no cycle), nor numpy or
+    matplotlib until a figure is drawn."""
+    import subprocess
+    import sys
+
+    code = ("import sys, bridge.report\n"
+            "print(sorted(m for m in sys.modules if m in ('bridge.pipeline', 'bridge.cli', "
+            "'numpy', 'matplotlib') or m.startswith('bridge.commands')))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == "[]", r.stdout + r.stderr
+
+
+def test_figures_are_written_atomically(tmp_path, monkeypatch):
+    """A figure whose writing fails leaves the old PNG and no temp file."""
+    import matplotlib.figure
+
+    from bridge.report import figures
+
+    out = make_out(tmp_path, models=("spheres",), rns=(0.5,), fe=False)
+    write_report(out)
+    png = out / "report" / "fig08_phi_peak_res.png"
+    old = png.read_bytes()
+
+    def broken(self, fname, **kw):
+        with open(fname, "wb") as fh:
+            fh.write(b"partial")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", broken)
+    with pytest.raises(OSError, match="disk full"):
+        figures.fig_friction(collect(out), out / "report")
+    assert png.read_bytes() == old
+    assert not [p.name for p in (out / "report").iterdir() if p.name.startswith(".")]

@@ -26,25 +26,34 @@ redoes nothing that finished:
 * report: ``report.md`` newer than every file it reads (``bridge.report.up_to_date``).
 
 The DEM cases run in spawned worker processes (``--jobs`` at a time, cores/jobs numba
-threads each, through ``bridge.commands.sweep.run_case``); a worker ends itself when the
-pipeline process disappears, so a killed pipeline leaves no orphan writing into a case
-folder.  The FE cases run in this process through ``bridge.commands.layer`` (the code
-path of ``dembc layer``), with the layer height, final displacement and normal stress of
-the DEM preset.  A lock on ``OUT/.pipeline.lock`` keeps two pipelines off one folder.
+threads each, through :func:`bridge.cases.run_cases`, the pool ``dembc sweep`` uses too); a
+worker ends itself when the pipeline process disappears, so a killed pipeline leaves no
+orphan writing into a case folder.  The FE cases run in this process through
+:func:`bridge.fe.run_layer_case` (the code path of ``dembc layer``), with the layer height,
+final displacement and normal stress of the DEM preset.  Every case's configuration is
+validated before any folder is created.  A lock on ``OUT/.pipeline.lock`` keeps two
+pipelines off one folder.
 
 This module imports only the standard library at import time.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
-import re
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from dembc_common.files import atomic_write_json, read_json, sha256
+
+from .cases import (Case, case_name, case_threads, cases, check_case_config, parse_dem_name,
+                    parse_fe_name, recorded_threads, run_cases)
+from .fe import LayerCase, run_layer_case
+
+__all__ = ["Settings", "make_settings", "run_pipeline", "Summary", "StageLog", "DEFAULTS",
+           "PAPER_RN", "MODELS", "FE_BC", "check_and_record_settings", "run_dem", "fit_model",
+           "fe_cases", "run_fe", "FECase", "case_name", "parse_dem_name", "parse_fe_name"]
 
 SCHEMA = "dembc.pipeline"
 SCHEMA_VERSION = 1
@@ -64,10 +73,6 @@ DEFAULTS = {
     "quick": {"rn": (1.0, 0.5, 0.25, 0.01), "models": ("spheres",)},
     "tiny": {"rn": (1.0, 0.5, 0.01), "models": ("spheres",)},
 }
-
-#: Seconds between progress lines of running DEM cases.
-PROGRESS_EVERY = 60.0
-
 
 @dataclass(frozen=True)
 class Settings:
@@ -143,50 +148,12 @@ def make_settings(out, preset="quick", rns=None, models=None, jobs=1, overrides=
 
 
 # ---------------------------------------------------------------------------- helpers
-def _read_json(path):
-    with open(path, encoding="utf-8") as fh:
-        return json.load(fh)
-
-
 def _write_json(path, obj) -> None:
-    from .stats import atomic_write_text
-
-    atomic_write_text(path, json.dumps(obj, indent=2, allow_nan=False) + "\n")
-
-
-def _sha256(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 16), b""):
-            h.update(chunk)
-    return h.hexdigest()
+    atomic_write_json(path, obj)
 
 
 def _mtime(path) -> float:
     return os.stat(path).st_mtime_ns / 1e9
-
-
-def case_name(model: str, rn: float) -> str:
-    """``<model>_rn<R_n>`` (the folder name of ``dembc sweep``)."""
-    from .commands.sweep import case_folder
-
-    return os.path.basename(case_folder("", model, rn))
-
-
-_FE_NAME = re.compile(r"^(clumps|spheres)_rn([0-9.eE+-]+)_(fixed|kinematic|static)$")
-_DEM_NAME = re.compile(r"^(clumps|spheres)_rn([0-9.eE+-]+)$")
-
-
-def parse_dem_name(name: str):
-    """(model, R_n) from a DEM case folder name, or None."""
-    m = _DEM_NAME.match(name)
-    return None if m is None else (m.group(1), float(m.group(2)))
-
-
-def parse_fe_name(name: str):
-    """(model, R_n, mode) from an FE case folder name, or None."""
-    m = _FE_NAME.match(name)
-    return None if m is None else (m.group(1), float(m.group(2)), m.group(3))
 
 
 def _no_threads(ov: dict) -> dict:
@@ -223,7 +190,7 @@ def check_and_record_settings(s: Settings) -> None:
         new["dem"] = os.path.realpath(link)
     if path.exists():
         try:
-            old = _read_json(path)
+            old = read_json(path)
         except (OSError, json.JSONDecodeError):
             old = {}
         if old.get("preset", s.preset) != s.preset or \
@@ -282,75 +249,25 @@ class StageLog:
 
 
 def dem_cases(s: Settings) -> list[tuple[str, float, Path]]:
-    from .commands.sweep import cases
-
-    return [(m, rn, Path(f)) for m, rn, f in cases(s.rns, s.models, s.dem_root)]
-
-
-def check_case_config(folder: Path, cfg) -> None:
-    """An existing case folder must hold the same configuration (the thread count aside)."""
-    p = folder / "config.json"
-    if not p.exists():
-        return
-    try:
-        old = _read_json(p)["config"]
-    except (OSError, KeyError, TypeError, json.JSONDecodeError):
-        return
-    from dem.scenarios.shear_box import config_changes
-
-    diff = [k for k in config_changes(old, cfg) if k != "threads"]
-    if diff:
-        raise ValueError(f"{folder} was run with other settings (changed: {', '.join(diff)}); "
-                         "use another -o folder or remove that case folder")
+    """(model, R_n, folder) of every DEM case of the pipeline."""
+    return cases(s.rns, s.models, s.dem_root)
 
 
-def _recorded_threads(folder: Path):
-    try:
-        return int(_read_json(folder / "config.json")["config"]["threads"]) or None
-    except (OSError, KeyError, TypeError, ValueError, json.JSONDecodeError):
-        return None
+def dem_configs(s: Settings) -> list:
+    """Every case's ShearBoxConfig, validated (ConfigError, one line, on any bad value)."""
+    from dem.scenarios.shear_box import make_config
 
-
-def _dem_worker(parent_pid, model, rn, folder, preset, ov, threads):
-    """Spawned worker: one case via ``sweep.run_case``; exits if the pipeline process dies."""
-    from .commands.sweep import run_case, watch_parent
-
-    watch_parent(parent_pid)
-
-    t0 = time.time()
-    return (*run_case(model, rn, folder, preset, ov, threads), time.time() - t0)
-
-
-def _last_u_x(folder: Path):
-    """u_x [m] of the last complete history row, or None."""
-    p = folder / "history.csv"
-    try:
-        with open(p, "rb") as fh:
-            head = fh.readline().decode().strip().split(",")
-            fh.seek(0, 2)
-            fh.seek(max(0, fh.tell() - 4096))
-            lines = fh.read().decode(errors="replace").splitlines()
-        i = head.index("u_x")
-        for ln in reversed(lines[:-1] if len(lines) > 1 else lines):
-            parts = ln.split(",")
-            if len(parts) == len(head):
-                return float(parts[i])
-    except (OSError, ValueError, IndexError):
-        return None
-    return None
+    return [make_config(s.preset, rn, m, dict(s.overrides)) for m, rn, _ in dem_cases(s)]
 
 
 def run_dem(s: Settings, log=print, runner=None) -> StageLog:
     """Run the unfinished DEM cases.  ``runner(model, rn, folder, preset, ov, threads)``
-    (same signature and result as ``sweep.run_case``) runs them in this process, one after
-    the other, instead of the spawned worker pool (used by the tests)."""
-    from dem.scenarios.shear_box import make_config
-
+    (same signature and result as :func:`bridge.cases.run_case`) runs them in this process,
+    one after the other, instead of the spawned worker pool (used by the tests)."""
     st = StageLog("dem")
     ov = dict(s.overrides)
     todo = []
-    for m, rn, folder in dem_cases(s):
-        cfg = make_config(s.preset, rn, m, ov)        # (run_pipeline checked the folders)
+    for (m, rn, folder), cfg in zip(dem_cases(s), dem_configs(s)):
         if (folder / "stats.json").exists():
             st.skipped.append(folder.name)
             log(f"dem  {folder.name}: finished, skipped")
@@ -358,93 +275,27 @@ def run_dem(s: Settings, log=print, runner=None) -> StageLog:
             todo.append((m, rn, folder, cfg))
     if not todo:
         return st
-    from .commands.sweep import case_threads
-
     threads = case_threads(ov, s.jobs)
     # a resumed case keeps its recorded thread count (bit-identical continuation) unless
     # that would oversubscribe the cores: two 2-thread cases on 2 cores run ~3.5x slower
-    work = [(m, rn, str(folder), min(_recorded_threads(folder) or threads, threads))
-            for m, rn, folder, _ in todo]
-    u_max = {str(folder): cfg.u_max for _, _, folder, cfg in todo}
-    def done(folder, stats, err, elapsed):
-        name = Path(folder).name
-        if err:
-            st.failed.append((name, err.splitlines()[0]))
-            log(f"dem  {name}: FAILED: {err.splitlines()[0]} (see {folder}/error.txt)")
+    work = [Case(m, rn, str(folder), s.preset, ov, min(recorded_threads(folder) or threads, threads),
+                 cfg.u_max) for m, rn, folder, cfg in todo]
+
+    def done(res):
+        name = Path(res.folder).name
+        if res.error:
+            st.failed.append((name, res.error.splitlines()[0]))
+            log(f"dem  {name}: FAILED: {res.error.splitlines()[0]} (see {res.folder}/error.txt)")
         else:
             st.ran.append(name)
-            r = stats["results"]
-            log(f"dem  {name}: done in {elapsed:.0f} s: "
+            r = res.stats["results"]
+            log(f"dem  {name}: done in {res.elapsed_s:.0f} s: "
                 f"phi_peak = {_f(r.get('phi_peak_deg'), '.1f')} deg, phi_res = "
                 f"{_f(r.get('phi_res_deg'), '.1f')} deg, B = {_f(r.get('B'), '.2f')}, "
                 f"A = {_f(r.get('A'), '.3f')}")
 
-    if runner is not None:
-        for m, rn, folder, thr in work:
-            log(f"dem  {Path(folder).name}: running ({s.preset} preset, {thr} thread(s))")
-            t0 = time.time()
-            done(*runner(m, rn, folder, s.preset, ov, thr), time.time() - t0)
-        return st
-    _run_pool(s, work, ov, u_max, done, log)
+    run_cases(work, s.jobs, on_done=done, log=log, runner=runner)
     return st
-
-
-def _run_pool(s, work, ov, u_max, done, log):
-    import concurrent.futures as cf
-    import multiprocessing as mp
-    import signal
-
-    ctx = mp.get_context("spawn")
-    jobs = min(s.jobs, len(work))
-    log(f"dem  {len(work)} case(s) to run, {jobs} at a time "
-        f"({', '.join(Path(w[2]).name for w in work)}); per-case logs in <case>/run.log")
-    pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
-    futs = {}
-    try:
-        for m, rn, folder, thr in work:
-            futs[pool.submit(_dem_worker, os.getpid(), m, rn, folder, s.preset, ov, thr)] = folder
-        pending = set(futs)
-        last = time.time()
-        started = set()
-        while pending:
-            finished, pending = cf.wait(pending, timeout=5.0, return_when=cf.FIRST_COMPLETED)
-            for f in finished:
-                done(*f.result())
-            for f in pending:
-                folder = futs[f]
-                if f.running() and folder not in started:
-                    started.add(folder)
-                    log(f"dem  {Path(folder).name}: running")
-            if time.time() - last >= PROGRESS_EVERY and pending:
-                last = time.time()
-                parts = []
-                for f in pending:
-                    folder = futs[f]
-                    if f.running():
-                        u = _last_u_x(Path(folder))
-                        parts.append(f"{Path(folder).name} u_x = "
-                                     f"{'-' if u is None else f'{u * 1e3:.2f}'}/"
-                                     f"{u_max[folder] * 1e3:.2f} mm")
-                queued = sum(1 for f in pending if not f.running())
-                log("dem  " + "; ".join(parts) + (f"; {queued} queued" if queued else ""))
-    except BaseException:
-        # Ctrl-C reaches the workers too (they checkpoint and stop); a signal sent to this
-        # process alone is passed on after a grace period, and queued cases are dropped.
-        for f in futs:
-            f.cancel()
-        procs = list(getattr(pool, "_processes", {}).values())
-        deadline = time.time() + 3.0
-        while time.time() < deadline and any(p.is_alive() for p in procs):
-            time.sleep(0.1)
-        for p in procs:
-            if p.is_alive():
-                try:
-                    os.kill(p.pid, signal.SIGINT)
-                except OSError:
-                    pass
-        pool.shutdown(wait=True, cancel_futures=True)
-        raise
-    pool.shutdown(wait=True)
 
 
 def _f(v, fmt):
@@ -462,7 +313,7 @@ def finished_stats(s: Settings, model: str) -> list[Path]:
         if not p.is_file():
             continue
         try:
-            m = _read_json(p).get("config", {}).get("model")
+            m = read_json(p).get("config", {}).get("model")
         except (OSError, json.JSONDecodeError, AttributeError):
             m = None
         if m is None:
@@ -487,7 +338,7 @@ def _fit_up_to_date(s: Settings, model: str, stats: list[Path]) -> dict | None:
     if not rec_p.exists() or not stats:
         return None
     try:
-        rec = _read_json(rec_p)
+        rec = read_json(rec_p)
         if set(rec["stats"]) != {os.path.realpath(p) for p in stats}:
             return None
     except (OSError, KeyError, TypeError, json.JSONDecodeError):
@@ -507,8 +358,7 @@ def fit_model(s: Settings, model: str, log=print) -> tuple[str, str | None]:
     table goes to ``fit_<model>.txt``.  status: "skipped" (up to date), "ran", "failed"
     (no laws file: the paper's eqs 7-9 are used downstream) or "none" (no finished runs).
     """
-    from .commands.fit import report as fit_text
-    from .stats import atomic_write_text
+    from dembc_common.files import atomic_write_text
 
     stats = finished_stats(s, model)
     good, rec_p = laws_path(s, model), fit_record_path(s, model)
@@ -546,7 +396,7 @@ def fit_model(s: Settings, model: str, log=print) -> tuple[str, str | None]:
             raise ValueError("no run satisfies the stats.json contract")
         laws = L.fit_laws(runs, s.rn_crit)
         points = L.points_from_stats(runs, s.rn_crit)
-        text = fit_text(laws, points, f"{len(runs)} run(s), model {model}",
+        text = L.fit_table(laws, points, f"{len(runs)} run(s), model {model}",
                         [Path(r.path).parent.name for r in runs])
     except ValueError as exc:                          # LawsError
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
@@ -570,13 +420,15 @@ def fit_model(s: Settings, model: str, log=print) -> tuple[str, str | None]:
 # ---------------------------------------------------------------------------- stage 3: FE
 @dataclass(frozen=True)
 class FECase:
+    """One FE case of the pipeline: the layer (``bridge.fe.LayerCase``) and its folder."""
+
     model: str
     rn: float
     mode: str            #: fixed | kinematic | static (the mode applied)
     folder: Path
     laws: Path | None    #: None: the paper's eqs 7-9
     material: str
-    argv: tuple          #: the ``dembc layer`` arguments (without -o)
+    layer: LayerCase
 
 
 def fe_material(s: Settings, model: str) -> str:
@@ -591,7 +443,8 @@ def fe_material(s: Settings, model: str) -> str:
 
 
 def fe_cases(s: Settings) -> list[FECase]:
-    """The FE cases of every model and R_n with the laws that are there now."""
+    """The FE cases of every model and R_n with the laws that are there now: the layer
+    height, final displacement and normal stress of the DEM preset."""
     from dem.scenarios.shear_box import make_config
 
     from .laws import Laws
@@ -608,53 +461,46 @@ def fe_cases(s: Settings) -> list[FECase]:
             else:
                 modes = ["kinematic", "static"] if s.fe_bc == "both" else [s.fe_bc]
             for mode in modes:
-                folder = s.fe_root / f"{case_name(model, rn)}_{mode}"
-                argv = ["--rn", repr(float(rn)), "--bc", mode, "--material", mat,
-                        "--height", repr(float(cfg.height)), "--u-max", repr(float(cfg.profile_u)),
-                        "--sigma-n", repr(float(cfg.sigma_n)), "--quiet"]
-                if lp.exists():
-                    argv += ["--laws", str(lp)]
-                out.append(FECase(model, float(rn), mode, folder, lp if lp.exists() else None,
-                                  mat, tuple(argv)))
+                layer = LayerCase(rn=float(rn), bc=mode, laws=str(lp) if lp.exists() else None,
+                                  material=mat, height=float(cfg.height),
+                                  u_max=float(cfg.profile_u), sigma_n=float(cfg.sigma_n))
+                out.append(FECase(model, float(rn), mode, s.fe_root / f"{case_name(model, rn)}_{mode}",
+                                  lp if lp.exists() else None, mat, layer))
     return out
 
 
 def fe_stamp(case: FECase) -> dict:
+    """What an FE result was made from: the layer case and the hashes of its input files."""
     mat = case.material
-    return {"argv": list(case.argv),
-            "laws_sha256": _sha256(case.laws) if case.laws is not None else "paper eqs 7-9",
-            "material_sha256": _sha256(mat) if os.path.isfile(mat) else mat}
+    return {"layer": case.layer.to_dict(),
+            "laws_sha256": sha256(case.laws) if case.laws is not None else "paper eqs 7-9",
+            "material_sha256": sha256(mat) if os.path.isfile(mat) else mat}
 
 
 def _fe_up_to_date(case: FECase) -> bool:
     try:
         return ((case.folder / "result.json").is_file() and
-                _read_json(case.folder / "pipeline_stamp.json") == fe_stamp(case))
+                read_json(case.folder / "pipeline_stamp.json") == fe_stamp(case))
     except (OSError, json.JSONDecodeError):
         return False
 
 
 def run_fe_case(case: FECase) -> tuple[str, str | None]:
-    """``dembc layer`` in this process, its output in <folder>/layer.log.
-    Returns (status, error): status "converged", "not_converged" or "failed"."""
-    import argparse
-    import contextlib
+    """The layer in this process (``bridge.fe.run_layer_case``, as ``dembc layer``), its
+    notes in <folder>/layer.log.  Returns (status, error): status "converged",
+    "not_converged" or "failed"."""
     import traceback
 
-    from .commands import layer as layer_cmd
-
-    p = argparse.ArgumentParser(prog="dembc layer")
-    layer_cmd.add_arguments(p)
-    args = p.parse_args([*case.argv, "-o", str(case.folder)])
     case.folder.mkdir(parents=True, exist_ok=True)
     err_file = case.folder / "error.txt"
     stamp = case.folder / "pipeline_stamp.json"
     if stamp.exists():
         stamp.unlink()
-    with open(case.folder / "layer.log", "w") as logf, contextlib.redirect_stdout(logf), \
-            contextlib.redirect_stderr(logf):
+    with open(case.folder / "layer.log", "w") as logf:
         try:
-            rc = layer_cmd.run(args)
+            status, _, _ = run_layer_case(
+                case.layer, str(case.folder),
+                note=lambda text: print(f"dembc layer: note: {text}", file=logf, flush=True))
         except Exception as exc:  # noqa: BLE001 - reported per case, the pipeline goes on
             msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             if not isinstance(exc, (ValueError, OSError)):
@@ -664,7 +510,7 @@ def run_fe_case(case: FECase) -> tuple[str, str | None]:
     if err_file.exists():
         err_file.unlink()
     _write_json(stamp, fe_stamp(case))
-    return ("converged" if rc == 0 else "not_converged"), None
+    return status, None
 
 
 def run_fe(s: Settings, log=print) -> StageLog:
@@ -682,7 +528,7 @@ def run_fe(s: Settings, log=print) -> StageLog:
             log(f"fe   {name}: FAILED: {err} (see {case.folder}/error.txt)")
             continue
         st.ran.append(name)
-        res = _read_json(case.folder / "result.json")
+        res = read_json(case.folder / "result.json")
         src = "fitted laws" if case.laws is not None else "paper eqs 7-9"
         log(f"fe   {name}: {status} in {time.time() - t0:.1f} s ({src}): phi_w peak "
             f"{_f(res.get('phi_w_peak_deg'), '.1f')} deg, end {_f(res.get('phi_w_res_deg'), '.1f')}"
@@ -706,19 +552,17 @@ class Summary:
 
 
 def run_pipeline(s: Settings, log=print, dem_runner=None) -> Summary:
-    """Run (or skip) every stage; see the module docstring."""
+    """Run (or skip) every stage; see the module docstring.  Every case's configuration and
+    every existing case folder are checked before anything is created or recorded."""
     from . import report
 
     t0 = time.time()
+    root = Path(s.dem) if s.dem is not None else s.dem_root     # where the case folders are
+    for (m, rn, _), cfg in zip(dem_cases(s), dem_configs(s)):
+        check_case_config(root / case_name(m, rn), cfg)
     s.root.mkdir(parents=True, exist_ok=True)
     with _Lock(s.root):
-        from dem.scenarios.shear_box import make_config
-
         link_dem(s)
-        # validate every case and refuse case folders of other settings before anything
-        # is recorded or run
-        for m, rn, folder in dem_cases(s):
-            check_case_config(folder, make_config(s.preset, rn, m, dict(s.overrides)))
         check_and_record_settings(s)
         dem = run_dem(s, log, dem_runner)
         fit = {m: fit_model(s, m, log) for m in s.models}
@@ -736,8 +580,3 @@ def run_pipeline(s: Settings, log=print, dem_runner=None) -> Summary:
         f"{nfit['failed']} failed; {fe.line()}; report {rep} ({summ.wall_s:.1f} s)")
     return summ
 
-
-if __name__ == "__main__":  # pragma: no cover
-    from bridge.cli import main
-
-    sys.exit(main(["pipeline", *sys.argv[1:]]))

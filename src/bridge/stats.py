@@ -27,10 +27,12 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
+
+from dembc_common.files import atomic_write_text
+from dembc_common.validate import Range, check_int, check_number
 
 SCHEMA = "dembc.interface_stats"
 SCHEMA_VERSION = 1
@@ -166,56 +168,39 @@ def read_stats(path: str | os.PathLike) -> InterfaceStats:
     return InterfaceStats.read(path)
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` via a temp file in the same folder and os.replace."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
 # ---- validation -------------------------------------------------------------------
-# (key, lower, upper, lower_open, unit hint).  The bounds catch unit slips (mm for m,
-# percent for fractions) as well as unphysical values.
-_CONFIG_NUM = (
-    ("Rn", 0.0, math.inf, False, "normalized roughness, >= 0"),
-    ("d50", 0.0, 0.1, True, "metres, 0 < d50 <= 0.1"),
-    ("sigma_n", 0.0, 1e9, True, "Pa, 0 < sigma_n <= 1e9"),
-    ("e0", 0.0, 3.0, True, "void ratio, 0 < e0 <= 3"),
-    ("velocity", 0.0, 100.0, True, "m/s, 0 < velocity <= 100"),
-    ("density_scaling", 0.0, math.inf, True, "factor, > 0"),
-)
-_RESULT_NUM = (
-    ("phi_peak_deg", 0.0, 90.0, False, "degrees, 0..90"),
-    ("u_peak", 0.0, 1.0, False, "metres, 0..1"),
-    ("phi_res_deg", 0.0, 90.0, False, "degrees, 0..90"),
-    ("eps_v_res", -1.0, 1.0, True, "a fraction, not a percentage, -1 < eps_v < 1"),
-    ("coordination_max", 0.0, 30.0, False, "contacts per grain, 0..30"),
-    ("coordination_res", 0.0, 30.0, False, "contacts per grain, 0..30"),
-    ("u_x", 0.0, 1.0, True, "metres, 0 < u_x <= 1"),
-    ("slip_u", -1.0, 1.0, False, "metres, -1..1"),
-    ("B", -0.25, 1.25, False, "the fraction u/u_x, about 0..1, not a percentage"),
-    ("omega", -math.inf, math.inf, False, "rad"),
-    ("A", -math.inf, math.inf, False, "dimensionless, or null when slip_u = 0"),
-    ("n_prime", -math.inf, math.inf, False, "N"),
-    ("t_prime", -math.inf, math.inf, False, "N"),
-    ("m_prime", -math.inf, math.inf, False, "N m"),
-    ("C", -math.inf, math.inf, False, "dimensionless, or null when m_prime = 0"),
-    ("t_s_d50", 0.0, math.inf, False, "multiples of d50, >= 0, or null when undefined"),
-    ("inertial_number_max", 0.0, 1.0, False, "dimensionless, 0..1"),
-)
-_RESULT_FIELDS = tuple(k for k, *_ in _RESULT_NUM)
+# The bounds catch unit slips (mm for m, percent for fractions) as well as unphysical values.
+_INF = math.inf
+_CONFIG_NUM = {
+    "Rn": Range(0.0, _INF, unit="normalized roughness"),
+    "d50": Range(0.0, 0.1, lo_open=True, unit="metres"),
+    "sigma_n": Range(0.0, 1e9, lo_open=True, unit="Pa"),
+    "e0": Range(0.0, 3.0, lo_open=True, unit="void ratio"),
+    "velocity": Range(0.0, 100.0, lo_open=True, unit="m/s"),
+    "density_scaling": Range(0.0, _INF, lo_open=True, unit="factor"),
+}
+_RESULT_NUM = {
+    "phi_peak_deg": Range(0.0, 90.0, unit="degrees"),
+    "u_peak": Range(0.0, 1.0, unit="metres"),
+    "phi_res_deg": Range(0.0, 90.0, unit="degrees"),
+    "eps_v_res": Range(-1.0, 1.0, lo_open=True, hi_open=True, unit="a fraction, not a percentage"),
+    "coordination_max": Range(0.0, 30.0, unit="contacts per grain"),
+    "coordination_res": Range(0.0, 30.0, unit="contacts per grain"),
+    "u_x": Range(0.0, 1.0, lo_open=True, unit="metres"),
+    "slip_u": Range(-1.0, 1.0, unit="metres"),
+    "B": Range(-0.25, 1.25, unit="the fraction u/u_x, about 0..1, not a percentage"),
+    "omega": Range(unit="rad"),
+    "A": Range(unit="dimensionless, or null when slip_u = 0"),
+    "n_prime": Range(unit="N"),
+    "t_prime": Range(unit="N"),
+    "m_prime": Range(unit="N m"),
+    "C": Range(unit="dimensionless, or null when m_prime = 0"),
+    "t_s_d50": Range(0.0, _INF, unit="multiples of d50, or null when undefined"),
+    "inertial_number_max": Range(0.0, 1.0, unit="dimensionless"),
+}
+_RESULT_FIELDS = tuple(_RESULT_NUM)
+_STDERR = Range(0.0, _INF, unit="standard error, or null")
+_SECONDS = Range(0.0, _INF, unit="seconds")
 _NULLABLE = {"A", "C", "t_s_d50"}   # t_s: null when omega never falls to 5 % of its maximum
 
 
@@ -231,34 +216,21 @@ def _section(data: Mapping, key: str, source: str) -> Mapping:
     return data[key]
 
 
-def _number(sec: Mapping, key: str, where: str, source: str, lo=-math.inf, hi=math.inf,
-            lo_open=False, hint="", nullable=False) -> float | None:
+def _number(sec: Mapping, key: str, where: str, source: str, rng: Range,
+            nullable: bool = False) -> float | None:
     name = f"{where}.{key}"
     if key not in sec:
         raise _fail(source, name, "missing")
-    v = sec[key]
-    if v is None and nullable:
-        return None
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise _fail(source, name, f"must be a number ({hint}), got {v!r}")
-    v = float(v)
-    if not math.isfinite(v):
-        raise _fail(source, name, f"must be finite, got {v}")
-    if v < lo or (lo_open and v == lo) or v > hi:
-        raise _fail(source, name, f"{v:g} is out of range ({hint})")
-    return v
+    return check_number(sec[key], name, rng, nullable=nullable,
+                        fail=lambda n, why: _fail(source, n, why))
 
 
 def _integer(sec: Mapping, key: str, where: str, source: str, lo=None) -> int:
     name = f"{where}.{key}"
     if key not in sec:
         raise _fail(source, name, "missing")
-    v = sec[key]
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise _fail(source, name, f"must be an integer, got {v!r}")
-    if lo is not None and v < lo:
-        raise _fail(source, name, f"must be >= {lo}, got {v}")
-    return v
+    return check_int(sec[key], name, Range(-_INF if lo is None else lo),
+                     fail=lambda n, why: _fail(source, n, why))
 
 
 def _choice(sec: Mapping, key: str, where: str, source: str, choices) -> str:
@@ -286,8 +258,7 @@ def _parse(data: Any, source: str, path: str | None = None) -> InterfaceStats:
         raise _fail(source, "schema_version", f"must be >= 1, got {ver}")
 
     cfg = _section(data, "config", source)
-    nums = {k: _number(cfg, k, "config", source, lo, hi, op, hint)
-            for k, lo, hi, op, hint in _CONFIG_NUM}
+    nums = {k: _number(cfg, k, "config", source, rng) for k, rng in _CONFIG_NUM.items()}
     box = cfg.get("box")
     if "box" not in cfg:
         raise _fail(source, "config.box", "missing")
@@ -305,13 +276,12 @@ def _parse(data: Any, source: str, path: str | None = None) -> InterfaceStats:
                ("model", "mode", "seed", "box")})
 
     res = _section(data, "results", source)
-    vals = {k: _number(res, k, "results", source, lo, hi, op, hint, nullable=k in _NULLABLE)
-            for k, lo, hi, op, hint in _RESULT_NUM}
+    vals = {k: _number(res, k, "results", source, rng, nullable=k in _NULLABLE)
+            for k, rng in _RESULT_NUM.items()}
     errors = {}
     for k, v in res.items():
         if k.endswith("_err"):
-            errors[k[:-4]] = _number(res, k, "results", source, 0.0, math.inf, False,
-                                     "standard error, >= 0, or null", nullable=True)
+            errors[k[:-4]] = _number(res, k, "results", source, _STDERR, nullable=True)
     if vals["slip_u"] == 0.0 and vals["A"] is not None:
         raise _fail(source, "results.A", "slip_u = 0, so A = omega*d50/u is undefined "
                     "(fully rough wall): write null")
@@ -323,8 +293,7 @@ def _parse(data: Any, source: str, path: str | None = None) -> InterfaceStats:
 
     run_sec = _section(data, "run", source)
     run = RunInfo(
-        wall_clock_s=_number(run_sec, "wall_clock_s", "run", source, 0.0, math.inf, False,
-                             "seconds, >= 0"),
+        wall_clock_s=_number(run_sec, "wall_clock_s", "run", source, _SECONDS),
         steps=_integer(run_sec, "steps", "run", source, lo=0),
         spheres=_integer(run_sec, "spheres", "run", source, lo=0),
         grains=_integer(run_sec, "grains", "run", source, lo=0),

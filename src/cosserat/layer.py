@@ -209,6 +209,10 @@ class Snapshot:
 
 
 # ---------------------------------------------------------------------- the layer
+#: names of the displacement and rotation DOFs in the scikit-fem basis
+_UX, _UY, _OM = "u^1^1", "u^2^1", "u^2"
+
+
 class ShearLayer:
     """Periodic Cosserat shear layer of height H under a rigid lid (see the module docstring).
 
@@ -222,11 +226,21 @@ class ShearLayer:
 
     def __init__(self, material: Material, wall: WallBC, top: TopBC = TopBC(),
                  config: LayerConfig = LayerConfig()):
-        from skfem import (Basis, ElementQuad1, ElementQuad2, ElementTriP1, ElementTriP2,
-                           ElementVector, FacetBasis, LinearForm, MeshQuad, MeshTri)
-
         self.material, self.wall, self.top, self.config = material, wall, top, config
-        mat, cfg = material, config
+        self._build_mesh()
+        self._tie_dofs()
+        self._dirichlet_dofs()
+        self._reduced_maps()
+        self._external_load()
+        self._init_state()
+
+    def _build_mesh(self) -> None:
+        """The periodic strip W x H (nx elements across, the element heights of the config)
+        and its Taylor-Hood-like basis: quadratic displacement, linear rotation."""
+        from skfem import (Basis, ElementQuad1, ElementQuad2, ElementTriP1, ElementTriP2,
+                           ElementVector, MeshQuad, MeshTri)
+
+        mat, cfg = self.material, self.config
         y = cfg.check_mesh(mat)
         hmax = float(np.max(np.diff(y)))
         self.H = float(cfg.H)
@@ -249,18 +263,19 @@ class ShearLayer:
         self.N = basis.N
         self.npts = self.B.npts
 
-        # ---- DOF sets
-        def dofs(facets, name):
-            return np.asarray(basis.get_dofs(facets).all(name), dtype=np.int64)
+    def _dofs(self, facets, name) -> np.ndarray:
+        return np.asarray(self.basis.get_dofs(facets).all(name), dtype=np.int64)
 
-        UX, UY, OM = "u^1^1", "u^2^1", "u^2"
-        self.wall_ux, self.wall_uy, self.wall_om = (dofs("bottom", n) for n in (UX, UY, OM))
-        self.top_ux, self.top_uy, self.top_om = (dofs("top", n) for n in (UX, UY, OM))
-
-        # ---- ties: periodic right -> left, lid, static wall omega
+    def _tie_dofs(self) -> None:
+        """DOF sets of wall and lid; ties: periodic right -> left, the lid's vertical
+        displacement, the static wall's rotation (one master DOF each)."""
+        basis, wall, top, H = self.basis, self.wall, self.top, self.H
+        dofs = self._dofs
+        self.wall_ux, self.wall_uy, self.wall_om = (dofs("bottom", n) for n in (_UX, _UY, _OM))
+        self.top_ux, self.top_uy, self.top_om = (dofs("top", n) for n in (_UX, _UY, _OM))
         master = np.arange(self.N)
         yloc = basis.doflocs[1]
-        for name in (UX, UY, OM):
+        for name in (_UX, _UY, _OM):
             L, R = dofs("left", name), dofs("right", name)
             L, R = L[np.argsort(yloc[L], kind="stable")], R[np.argsort(yloc[R], kind="stable")]
             if len(L) != len(R) or not np.allclose(yloc[L], yloc[R], atol=1e-12 * H):
@@ -274,7 +289,9 @@ class ShearLayer:
             master = master[master]
         self.master = master
 
-        # ---- Dirichlet DOFs with their coefficient of U (values g = coef * U)
+    def _dirichlet_dofs(self) -> None:
+        """Dirichlet DOFs with their coefficient of U (values g = coef * U)."""
+        wall, top, master = self.wall, self.top, self.master
         coef = {}
         for d in self.wall_ux:
             coef[int(d)] = wall.ux_coef
@@ -304,6 +321,11 @@ class ShearLayer:
             if not np.isclose(gcoef_m[master[d]], c):
                 raise RuntimeError("tied Dirichlet DOFs with different values")
 
+    def _reduced_maps(self) -> None:
+        """Full DOF -> reduced column/row maps (ties and Dirichlet DOFs eliminated; the static
+        wall's couple row folded into its rotation), the reduced tangent pattern and the
+        residual weights of the convergence norm."""
+        basis, wall, master, mat = self.basis, self.wall, self.master, self.material
         free_masters = np.unique(master[~self.is_dirichlet])
         red = -np.ones(self.N, dtype=np.int64)
         red[free_masters] = np.arange(len(free_masters))
@@ -328,19 +350,26 @@ class ShearLayer:
                                           self.rw[rows[ok]], (self.nred, self.nred))
         # residual weights for the convergence norm: moment rows scaled by 1/l
         wnorm = np.ones(self.nred)
-        om_all = np.asarray(basis.get_dofs(elements=True).all(OM), dtype=np.int64)
+        om_all = np.asarray(basis.get_dofs(elements=True).all(_OM), dtype=np.int64)
         wnorm[self.cmap[om_all][self.cmap[om_all] >= 0]] = 1.0 / mat.l
         self._wnorm = wnorm
 
-        # ---- external load: constant normal stress on the top (consistent nodal loads)
+    def _external_load(self) -> None:
+        """Constant normal stress on the lid (consistent nodal loads)."""
+        from skfem import FacetBasis, LinearForm
+
+        cfg, top, W = self.config, self.top, self.W
         self.f_ext = np.zeros(self.N)
         if top.uy == "lid" and cfg.sigma_n > 0:
-            fb = FacetBasis(mesh, elem, facets="top", intorder=4)
+            fb = FacetBasis(self.mesh, self.elem, facets="top", intorder=4)
             sn = float(cfg.sigma_n)
             self.f_ext = LinearForm(lambda v, eta, w: -sn * v[1]).assemble(fb)
         self.F_ref = max(cfg.sigma_n * W, 1e-300)
 
-        # ---- quadrature-point state
+    def _init_state(self) -> None:
+        """Quadrature-point state (initial stress, the imperfection zones) and the committed
+        state at U = 0."""
+        mat, cfg, top = self.material, self.config, self.top
         xy = self.B.points()
         self.qp_y = xy[:, 1].copy()
         self.De = np.ascontiguousarray(mat.De())

@@ -43,6 +43,10 @@ MODEL_CODES = {"elastic": 0, "sand": 1, "dp": 2, "j2": 3}
 _TOML_ALIASES = ("l_d50", "sin_phir", "Mc")
 
 
+#: header of a written material file
+TOML_COMMENT = "dembc Cosserat material (SI units; angles in degrees)"
+
+
 @dataclass(frozen=True)
 class Material:
     """Isotropic Cosserat elasto-plastic material (SI units, angles in degrees).
@@ -276,18 +280,21 @@ class Material:
             data = data["material"]
         return cls.from_dict(data, source=f"material file {path!r}")
 
-    def to_toml(self, path) -> None:
-        """Write all fields (resolved) as a flat TOML file that :meth:`from_toml` reads back."""
-        lines = ["# dembc Cosserat material (SI units; angles in degrees)"]
+    def toml_data(self) -> dict:
+        """All fields (resolved) as flat TOML values, numbers as floats, None left out."""
+        out = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if v is None:
-                continue
-            lines.append(f'{f.name} = "{v}"' if isinstance(v, str) else f"{f.name} = {float(v)!r}")
-        tmp = os.fspath(path) + ".tmp"
-        with open(tmp, "w") as fh:
-            fh.write("\n".join(lines) + "\n")
-        os.replace(tmp, path)
+            if v is not None:
+                out[f.name] = v if isinstance(v, str) else float(v)
+        return out
+
+    def to_toml(self, path, comment: str = TOML_COMMENT) -> None:
+        """Write :meth:`toml_data` atomically as a TOML file that :meth:`from_toml` reads back
+        (``dembc_common.tomlio``; ``comment`` becomes the ``#`` header)."""
+        from dembc_common.tomlio import write_toml
+
+        write_toml(path, self.toml_data(), comment)
 
 
 # ---------------------------------------------------------------------- calibration (note §3.4)

@@ -27,6 +27,8 @@ import platform
 
 import numpy as np
 
+from dembc_common.files import atomic_output, atomic_write_text
+
 SCHEMA = "dembc.fe_result"
 SCHEMA_VERSION = 1
 
@@ -72,26 +74,6 @@ def shear_zone_thickness(h, f, frac: float = 0.05) -> float:
         if a[j] <= thr:
             return float(h[j - 1] + (a[j - 1] - thr) / (a[j - 1] - a[j]) * (h[j] - h[j - 1]))
     return float(h[-1])
-
-
-def band_width(y, f, frac: float = 0.05) -> float:
-    """Width of the band around ``argmax |f|`` where ``|f| > frac * max |f|`` (linear interpolation
-    of the two crossings; a band reaching a boundary ends there)."""
-    y, a = np.asarray(y, float), np.abs(np.asarray(f, float))
-    if a.size == 0 or not np.any(a > 0):
-        return 0.0
-    i = int(np.argmax(a))
-    thr = frac * a[i]
-    lo, hi = y[0], y[-1]
-    for j in range(i - 1, -1, -1):
-        if a[j] <= thr:
-            lo = y[j] + (thr - a[j]) / (a[j + 1] - a[j]) * (y[j + 1] - y[j])
-            break
-    for j in range(i + 1, a.size):
-        if a[j] <= thr:
-            hi = y[j - 1] + (a[j - 1] - thr) / (a[j - 1] - a[j]) * (y[j] - y[j - 1])
-            break
-    return float(hi - lo)
 
 
 def row_profile(layer, values: np.ndarray, level: str = "qp"):
@@ -239,16 +221,9 @@ def result_dict(layer, wall=None, *, status: str = "converged", message: str = "
 
 
 # ---------------------------------------------------------------------- files
-def _atomic_write_text(path, text: str):
-    tmp = os.fspath(path) + ".tmp"
-    with open(tmp, "w", newline="") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
-
-
 def write_result_json(path, d: dict):
     """Write ``result.json`` atomically."""
-    _atomic_write_text(path, json.dumps(d, indent=1, allow_nan=False) + "\n")
+    atomic_write_text(path, json.dumps(d, indent=1, allow_nan=False) + "\n")
 
 
 def profiles_table(layer) -> list[dict]:
@@ -271,7 +246,7 @@ def write_profiles_csv(path, layer):
     w.writeheader()
     for row in profiles_table(layer):
         w.writerow({k: f"{v:.10g}" for k, v in row.items()})
-    _atomic_write_text(path, buf.getvalue())
+    atomic_write_text(path, buf.getvalue())
 
 
 def write_fields(outdir, layer, name: str = "fields"):
@@ -292,18 +267,16 @@ def write_fields(outdir, layer, name: str = "fields"):
         return pdata, cdata
 
     xdmf = os.path.join(outdir, f"{name}.xdmf")
-    tmp = xdmf + ".tmp.xdmf"
-    with meshio.xdmf.TimeSeriesWriter(tmp, data_format="XML") as w:
-        w.write_points_cells(pts, m.cells)
-        for s in snaps:
-            pdata, cdata = data(s)
-            w.write_data(float(s.U), point_data=pdata, cell_data=cdata)
-    os.replace(tmp, xdmf)
+    with atomic_output(xdmf) as tmp:
+        with meshio.xdmf.TimeSeriesWriter(tmp, data_format="XML") as w:
+            w.write_points_cells(pts, m.cells)
+            for s in snaps:
+                pdata, cdata = data(s)
+                w.write_data(float(s.U), point_data=pdata, cell_data=cdata)
     pdata, cdata = data(snaps[-1])
     vtu = os.path.join(outdir, f"{name}_final.vtu")
-    tmpv = vtu + ".tmp.vtu"
-    meshio.Mesh(pts, m.cells, point_data=pdata, cell_data=cdata).write(tmpv)
-    os.replace(tmpv, vtu)
+    with atomic_output(vtu) as tmp:
+        meshio.Mesh(pts, m.cells, point_data=pdata, cell_data=cdata).write(tmp)
     return [xdmf, vtu]
 
 

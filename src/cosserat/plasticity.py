@@ -1,6 +1,7 @@
 """Numba kernels: friction law, radial return mapping and consistent tangent (note §3.4–3.7).
 
-The only module of ``cosserat`` that uses Numba (``@njit(cache=True)``, no fastmath).  All
+The only module of ``cosserat`` that uses Numba (``@njit(**JIT)``: the flags of
+``dembc_common.jit``, shared with ``dem.kernels``; no fastmath).  All
 arrays are C-contiguous and point-major: strains/stresses ``(npts, 7)``, tangents
 ``(npts, 7, 7)``, scalars per point ``(npts,)``.  7-vector layout and signs as in
 :mod:`cosserat.material` (omega clockwise positive, compression negative, ``p' = -tr(sig)/3``).
@@ -24,11 +25,13 @@ import math
 import numba
 import numpy as np
 
+from dembc_common.jit import JIT
+
 #: Point flags returned by :func:`return_map`.
 ELASTIC, PLASTIC, APEX, FAILED = 0, 1, 2, -1
 
 
-@numba.njit(cache=True)
+@numba.njit(**JIT)
 def friction_law(g, code, prm):
     """Return ``(s_phi, ds_phi, s_psi, ds_psi, k, dk)`` at plastic strain ``g`` (derivatives d/dg)."""
     if code == 1:
@@ -60,7 +63,7 @@ def friction_law(g, code, prm):
     return 0.0, 0.0, 0.0, 0.0, 1e300, 0.0
 
 
-@numba.njit(cache=True)
+@numba.njit(**JIT)
 def eval_law(g, code, prm):
     """Vectorized :func:`friction_law`: returns a ``(6, n)`` array for the strains ``g`` (n,)."""
     out = np.empty((6, g.shape[0]))
@@ -71,7 +74,7 @@ def eval_law(g, code, prm):
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(**JIT)
 def return_map(eps, eps_n, sig_n, gam_n, kfac, De, Pi, G, K, code, prm, sig, Dt, gam, flag):
     """Implicit (radial) return mapping with the consistent tangent at all points.
 

@@ -3,6 +3,10 @@ from __future__ import annotations
 
 import tomllib
 
+from dembc_common.validate import ConfigError
+
+MODELS = ("clumps", "spheres")
+
 
 def parse_value(text: str):
     """A --set value as TOML (numbers, booleans, [lists], "strings"); bare words are strings."""
@@ -12,9 +16,14 @@ def parse_value(text: str):
         return text
 
 
-def overrides(config_path: str | None, sets: list[str]) -> dict:
-    """Parameters from a TOML file (flat keys, or a [shear]/[triax] table) then --set pairs."""
+def overrides(config_path: str | None, sets: list[str], explicit: dict | None = None) -> dict:
+    """Parameters from a TOML file (flat keys, or a [shear]/[triax] table) then --set pairs.
+
+    ``explicit`` maps parameter names to the option that sets them (``{"Rn": "--rn"}``): such
+    a key in the file or in --set is refused (one line naming both sources), so a value is
+    never silently overridden."""
     out: dict = {}
+    source: dict = {}
     if config_path:
         try:
             with open(config_path, "rb") as f:
@@ -24,15 +33,20 @@ def overrides(config_path: str | None, sets: list[str]) -> dict:
         except tomllib.TOMLDecodeError as exc:
             raise ValueError(f"{config_path}: not valid TOML ({exc})") from None
         for key, val in data.items():
-            if isinstance(val, dict):
-                out.update(val)
-            else:
-                out[key] = val
+            items = val.items() if isinstance(val, dict) else [(key, val)]
+            for k, v in items:
+                out[k] = v
+                source[k] = f"{k} = {v!r} in {config_path}"
     for item in sets or []:
         if "=" not in item:
             raise ValueError(f"--set {item!r}: expected KEY=VALUE")
         key, val = item.split("=", 1)
         out[key.strip()] = parse_value(val.strip())
+        source[key.strip()] = f"--set {item}"
+    for key, option in (explicit or {}).items():
+        if key in out:
+            raise ConfigError(f"{source[key]} conflicts with {option}: give {key} once, "
+                              f"with {option}")
     return out
 
 
@@ -44,3 +58,14 @@ def float_list(text: str, name: str) -> list[float]:
     if not vals:
         raise ValueError(f"{name}: no values given")
     return vals
+
+
+def model_list(text: str) -> list[str]:
+    """``--model clumps,spheres`` -> the models, each checked."""
+    models = [m.strip() for m in text.split(",") if m.strip()]
+    if not models:
+        raise ValueError("--model: no particle model given (clumps, spheres)")
+    for m in models:
+        if m not in MODELS:
+            raise ValueError(f"--model {m!r}: must be clumps or spheres")
+    return models

@@ -46,7 +46,7 @@ def run(args) -> int:
         raise ValueError("give a laws.json file or --paper (one of them)")
     laws = Laws.paper() if args.paper else Laws.read(args.laws)
     if args.rn is None:
-        from bridge.commands.fit import format_laws
+        from bridge.laws import format_laws
         print(format_laws(laws))
         return 0
     values = _parse_rn(args.rn)

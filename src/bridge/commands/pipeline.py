@@ -66,16 +66,13 @@ def add_arguments(p):
 def run(args) -> int:
     from bridge.pipeline import make_settings, run_pipeline
 
-    from ._options import float_list, overrides
+    from ._options import float_list, model_list, overrides
 
     rns = None if args.rn is None else float_list(args.rn, "--rn")
-    models = None
-    if args.model is not None:
-        models = [m.strip() for m in args.model.split(",") if m.strip()]
-        if not models:
-            raise ValueError(f"--model {args.model!r}: give clumps, spheres or both")
+    models = None if args.model is None else model_list(args.model)
+    ov = overrides(args.config, args.set, explicit={"Rn": "--rn", "model": "--model"})
     s = make_settings(args.output, preset=args.preset, rns=rns, models=models, jobs=args.jobs,
-                      overrides=overrides(args.config, args.set), fe_bc=args.fe_bc,
+                      overrides=ov, fe_bc=args.fe_bc,
                       material=args.material, rn_crit=args.rn_crit, dem=args.dem)
     print(f"dembc pipeline: preset {s.preset}, models {','.join(s.models)}, "
           f"R_n {','.join(f'{r:g}' for r in s.rns)} -> {s.out}", flush=True)

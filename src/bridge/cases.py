@@ -1,0 +1,303 @@
+"""The DEM cases of a sweep or a pipeline: names, folders, their recorded settings.
+
+A case is one shear test of one particle model at one R_n, in the folder
+``<root>/<model>_rn<R_n>`` (R_n with ``%g``); FE cases add the wall mode,
+``<model>_rn<R_n>_<mode>``.  The folder is the contract between the stages: ``stats.json``
+is written last, so its presence means finished.
+"""
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from dembc_common.files import read_json
+
+__all__ = ["MODELS", "case_name", "case_folder", "cases", "parse_dem_name", "parse_fe_name",
+           "check_case_config", "recorded_threads", "case_threads", "last_u_x", "Case",
+           "CaseResult", "run_case", "watch_parent", "run_cases", "PROGRESS_EVERY"]
+
+MODELS = ("clumps", "spheres")
+
+_FE_NAME = re.compile(r"^(clumps|spheres)_rn([0-9.eE+-]+)_(fixed|kinematic|static)$")
+_DEM_NAME = re.compile(r"^(clumps|spheres)_rn([0-9.eE+-]+)$")
+
+
+def case_name(model: str, rn: float) -> str:
+    """``<model>_rn<R_n>``, R_n formatted with ``%g``."""
+    return f"{model}_rn{rn:g}"
+
+
+def case_folder(root, model: str, rn: float) -> str:
+    """The case folder under ``root``."""
+    return os.path.join(root, case_name(model, rn))
+
+
+def cases(rns, models, root) -> list[tuple[str, float, Path]]:
+    """``(model, R_n, folder)`` of every model and R_n, models outermost."""
+    return [(m, rn, Path(case_folder(root, m, rn))) for m in models for rn in rns]
+
+
+def parse_dem_name(name: str):
+    """(model, R_n) from a DEM case folder name, or None."""
+    m = _DEM_NAME.match(name)
+    return None if m is None else (m.group(1), float(m.group(2)))
+
+
+def parse_fe_name(name: str):
+    """(model, R_n, mode) from an FE case folder name, or None."""
+    m = _FE_NAME.match(name)
+    return None if m is None else (m.group(1), float(m.group(2)), m.group(3))
+
+
+# ------------------------------------------------------------------ recorded settings
+def check_case_config(folder: Path, cfg) -> None:
+    """An existing case folder must hold the same configuration (the thread count aside);
+    ValueError (one line) naming the changed parameters otherwise."""
+    p = Path(folder) / "config.json"
+    if not p.exists():
+        return
+    try:
+        old = read_json(p)["config"]
+    except (OSError, KeyError, TypeError, ValueError):
+        return
+    from dem.scenarios.shear_box import config_changes
+
+    diff = [k for k in config_changes(old, cfg) if k != "threads"]
+    if diff:
+        raise ValueError(f"{folder} was run with other settings (changed: {', '.join(diff)}); "
+                         "use another -o folder or remove that case folder")
+
+
+def recorded_threads(folder: Path) -> int | None:
+    """The thread count an unfinished case was started with (config.json), or None."""
+    try:
+        return int(read_json(Path(folder) / "config.json")["config"]["threads"]) or None
+    except (OSError, KeyError, TypeError, ValueError):
+        return None
+
+
+def case_threads(ov: dict, jobs: int) -> int:
+    """Numba threads per case: ``--set threads=N`` if given, else cores // jobs (>= 1).
+    More threads than cores in total is costly: an oversubscribed 2-thread case was
+    measured 3.5-10x slower on 2 cores."""
+    return int(ov.get("threads") or 0) or max(1, (os.cpu_count() or 1) // jobs)
+
+
+def last_u_x(folder: Path) -> float | None:
+    """u_x [m] of the last complete row of a case's history.csv, or None (progress lines)."""
+    p = Path(folder) / "history.csv"
+    try:
+        with open(p, "rb") as fh:
+            head = fh.readline().decode().strip().split(",")
+            fh.seek(0, 2)
+            fh.seek(max(0, fh.tell() - _TAIL_BYTES))
+            lines = fh.read().decode(errors="replace").splitlines()
+        i = head.index("u_x")
+        for ln in reversed(lines[:-1] if len(lines) > 1 else lines):
+            parts = ln.split(",")
+            if len(parts) == len(head):
+                return float(parts[i])
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+#: bytes read from the end of history.csv to find its last complete row (rows are ~200 B)
+_TAIL_BYTES = 4096
+
+
+# ------------------------------------------------------------------ one case
+@dataclass(frozen=True)
+class Case:
+    """One DEM shear test to run: model, R_n, folder, preset, parameter overrides, threads."""
+
+    model: str
+    rn: float
+    folder: str
+    preset: str
+    overrides: dict
+    threads: int
+    u_max: float = 0.0      #: the case's final u_x [m], for progress lines (0: not shown)
+
+    @property
+    def name(self) -> str:
+        return os.path.basename(self.folder)
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """What a worker sends back: the case's stats.json content, or a one-line error."""
+
+    folder: str
+    stats: dict | None
+    error: str | None
+    elapsed_s: float
+
+
+def run_case(model, rn, folder, preset, ov, threads) -> tuple:
+    """One shear test in this process (resuming an unfinished folder), its log in
+    ``<folder>/run.log``; errors are returned as text (traceback in ``<folder>/error.txt``)
+    so that one failing case does not stop the others.  Returns (folder, stats, error)."""
+    os.environ["NUMBA_NUM_THREADS"] = str(threads)
+    import traceback
+
+    from dem.scenarios.shear_box import make_config, run_shear
+
+    try:
+        cfg = make_config(preset, rn, model, dict(ov, threads=threads))
+        os.makedirs(folder, exist_ok=True)
+        with open(os.path.join(folder, "run.log"), "a") as logf:
+            def log(*a):
+                print(*a, file=logf, flush=True)
+
+            stats = run_shear(cfg, folder, resume=True, progress=False, log=log)
+        err = os.path.join(folder, "error.txt")
+        if os.path.exists(err):
+            os.remove(err)
+        return folder, stats, None
+    except Exception as exc:  # noqa: BLE001 - reported per case, the sweep goes on
+        with open(os.path.join(folder, "error.txt"), "w") as f:
+            f.write(traceback.format_exc())
+        return folder, None, f"{type(exc).__name__}: {exc}"
+
+
+# ------------------------------------------------------------------ the worker pool
+def watch_parent(parent_pid: int) -> None:
+    """In a worker: exit within a second once the process that spawned it is gone, so a
+    killed sweep or pipeline leaves nothing writing into a case folder."""
+    import threading
+    import time
+
+    def watch():
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent_pid:
+                os._exit(3)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+_EVENTS = None   # in a worker: the queue of (kind, value) events read by the pool
+
+
+def _init_worker(parent_pid: int, events) -> None:
+    global _EVENTS
+    _EVENTS = events
+    watch_parent(parent_pid)
+    events.put(("pid", os.getpid()))
+
+
+def _pool_task(case: Case) -> CaseResult:
+    import time
+
+    _EVENTS.put(("start", case.folder))
+    t0 = time.time()
+    folder, stats, err = run_case(case.model, case.rn, case.folder, case.preset,
+                                  case.overrides, case.threads)
+    return CaseResult(folder, stats, err, time.time() - t0)
+
+
+#: seconds between the pool's progress lines of running cases
+PROGRESS_EVERY = 60.0
+#: seconds a worker gets to checkpoint after Ctrl-C before it is sent SIGINT itself
+INTERRUPT_GRACE_S = 3.0
+
+
+def run_cases(work: list[Case], jobs: int, *, on_done, log=print, runner=None,
+              progress_every: float = PROGRESS_EVERY) -> None:
+    """Run ``work`` in ``jobs`` spawned worker processes (each case with its own numba thread
+    count), calling ``on_done(CaseResult)`` as each finishes and logging "running" when a case
+    really starts (a worker says so; a queued case is counted as queued) and, every
+    ``progress_every`` s, the u_x reached by each running case.
+
+    ``runner(model, rn, folder, preset, ov, threads) -> (folder, stats, error)`` runs the
+    cases in this process one after the other instead (tests).  On an exception (Ctrl-C)
+    queued cases are dropped and the workers get :data:`INTERRUPT_GRACE_S` to checkpoint."""
+    import time
+
+    if runner is not None:
+        for c in work:
+            log(f"dem  {c.name}: running ({c.preset} preset, {c.threads} thread(s))")
+            t0 = time.time()
+            on_done(CaseResult(*runner(c.model, c.rn, c.folder, c.preset, c.overrides,
+                                       c.threads), time.time() - t0))
+        return
+    if not work:
+        return
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    events = ctx.SimpleQueue()
+    jobs = min(jobs, len(work))
+    log(f"dem  {len(work)} case(s) to run, {jobs} at a time "
+        f"({', '.join(c.name for c in work)}); per-case logs in <case>/run.log")
+    pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
+                                  initargs=(os.getpid(), events))
+    pids, started = set(), set()
+    try:
+        futs = {pool.submit(_pool_task, c): c for c in work}
+        pending, last = set(futs), time.time()
+        while pending:
+            finished, pending = cf.wait(pending, timeout=1.0, return_when=cf.FIRST_COMPLETED)
+            _drain(events, pids, started, log)
+            for f in finished:
+                on_done(f.result())
+            if time.time() - last >= progress_every and pending:
+                last = time.time()
+                log(_progress_line([futs[f] for f in pending], started))
+    except BaseException:
+        _interrupt(pool, events, pids, started, log)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _drain(events, pids: set, started: set, log) -> None:
+    while not events.empty():
+        kind, value = events.get()
+        if kind == "pid":
+            pids.add(value)
+        elif kind == "start" and value not in started:
+            started.add(value)
+            log(f"dem  {os.path.basename(value)}: running")
+
+
+def _progress_line(pending: list[Case], started: set) -> str:
+    parts = []
+    for c in pending:
+        if c.folder in started:
+            u = last_u_x(Path(c.folder))
+            total = f"/{c.u_max * 1e3:.2f}" if c.u_max else ""
+            parts.append(f"{c.name} u_x = {'-' if u is None else f'{u * 1e3:.2f}'}{total} mm")
+    queued = sum(1 for c in pending if c.folder not in started)
+    return "dem  " + "; ".join(parts) + (f"; {queued} queued" if queued else "")
+
+
+def _interrupt(pool, events, pids: set, started: set, log) -> None:
+    """Ctrl-C reaches the workers too (they checkpoint and stop); a signal sent to this
+    process alone is passed on after a grace period, and queued cases are dropped."""
+    import signal
+    import time
+
+    pool.shutdown(wait=False, cancel_futures=True)
+    deadline = time.time() + INTERRUPT_GRACE_S
+    _drain(events, pids, started, lambda *a: None)
+    while time.time() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.1)
+    for p in pids:
+        if _alive(p):
+            try:
+                os.kill(p, signal.SIGINT)
+            except OSError:
+                pass
+    pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except OSError:
+        return False
+    return True

@@ -1,0 +1,165 @@
+"""One FE case: the Cosserat shear layer whose wall conditions come from the A, B, C laws.
+
+:class:`LayerCase` holds what ``dembc layer`` and the pipeline's FE stage ask for (SI units);
+:func:`run_layer_case` resolves the material and the laws, builds the wall condition
+(``cosserat.resolve_wall``), shears the layer and writes the result folder (``result.json``,
+``profiles.csv``, ``fields.xdmf``, ``material.toml``).  Both callers use this one code path.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import asdict, dataclass
+
+from dembc_common.validate import ConfigError
+
+__all__ = ["LayerCase", "run_layer_case", "load_material", "laws_values",
+           "WALL_IMPERFECTION_GAMMA_P", "WALL_IMPERFECTION_D50", "PAPER_LAWS_SOURCE"]
+
+#: Fixed wall mode: a pre-softened wall zone (initial plastic shear strain gamma_p0 over the
+#: lowest 4 d50) puts the shear band at the wall as in the DEM; without it the band forms at
+#: mid-height of the layer (design note shared/design/cosserat.md, A7; docs/cosserat.md).
+WALL_IMPERFECTION_GAMMA_P = 0.3
+WALL_IMPERFECTION_D50 = 4.0
+PAPER_LAWS_SOURCE = "paper eqs 7-9 (A = 0.5 Rn, B = 1 - Rn, C = 1/Rn)"
+BC_MODES = ("kinematic", "static", "fixed")
+
+
+@dataclass(frozen=True)
+class LayerCase:
+    """One FE layer: roughness R_n (>= 0), wall mode, laws file (None: the paper's eqs 7-9),
+    material ("plastic" = sand set S0, "elastic", or a TOML file), layer height H [m], final
+    lid displacement [m], normal stress [Pa], element height [m] (None: d50/2), spacing in U
+    of the saved fields [m], wall imperfection height [d50] (None: 4 in the fixed mode of a
+    plastic material, else 0), sign of the static wall relation mu = sign (d50/C) t."""
+
+    rn: float
+    bc: str = "kinematic"
+    laws: str | None = None
+    material: str = "plastic"
+    height: float = 0.02
+    u_max: float = 7e-3
+    sigma_n: float = 100e3
+    h: float | None = None
+    save_every: float = 0.5e-3
+    wall_imperfection: float | None = None
+    couple_sign: float = -1.0
+
+    def __post_init__(self):
+        def bad(msg):
+            raise ConfigError(msg)
+
+        if not (isinstance(self.rn, (int, float)) and math.isfinite(self.rn) and self.rn >= 0):
+            bad(f"--rn {self.rn}: the normalized roughness R_n must be finite and >= 0")
+        if self.bc not in BC_MODES:
+            bad(f"--bc {self.bc!r}: valid: {', '.join(BC_MODES)}")
+        for name, v in (("--height", self.height), ("--u-max", self.u_max)):
+            if not (math.isfinite(v) and v > 0):
+                bad(f"{name} {v:g}: must be a positive length in metres (SI)")
+        if not (math.isfinite(self.sigma_n) and self.sigma_n > 0):
+            bad(f"--sigma-n {self.sigma_n:g}: must be a positive stress in Pa")
+        if self.h is not None and not (math.isfinite(self.h) and self.h > 0):
+            bad(f"--h {self.h:g}: must be a positive length in metres")
+        if not math.isfinite(self.save_every):
+            bad(f"--save-every {self.save_every:g}: must be a finite length in metres")
+        if self.wall_imperfection is not None and not (
+                math.isfinite(self.wall_imperfection) and self.wall_imperfection >= 0):
+            bad(f"--wall-imperfection {self.wall_imperfection:g}: must be >= 0 (height in d50)")
+        if self.couple_sign not in (-1.0, 1.0):
+            bad(f"--couple-sign {self.couple_sign:g}: must be -1 or 1")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def load_material(spec: str):
+    """``plastic`` (sand set S0), ``elastic`` or a material TOML file -> cosserat Material."""
+    from cosserat.material import Material
+
+    if spec == "plastic":
+        return Material.S0()
+    if spec == "elastic":
+        return Material.elastic()
+    if not os.path.exists(spec):
+        raise FileNotFoundError(f"--material {spec!r}: not 'elastic' or 'plastic' and no such file")
+    return Material.from_toml(spec)
+
+
+def laws_values(path, rn: float):
+    """The laws at R_n as plain numbers: ``(evaluated {Rn, A, B, C, regime}, source,
+    R_crit, in_range)``; ``path`` None: the paper's eqs 7-9."""
+    from .laws import Laws
+
+    if path is None:
+        laws, source = Laws.paper(), PAPER_LAWS_SOURCE
+    else:
+        if not os.path.isfile(path):
+            raise FileNotFoundError(f"--laws {path!r}: no such file")
+        laws, source = Laws.read(path), os.path.abspath(path)
+    ev = laws.evaluate(rn)
+    in_range = ev.get("regime") != "interface" or bool(laws.in_range(rn))
+    return ev, source, float(laws.Rn_crit), in_range
+
+
+def _progress(case: LayerCase, mode: str):
+    """A tqdm bar over U [mm] and its callback for ``ShearLayer.run``."""
+    import sys
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(case.u_max * 1e3, 6), unit="mm", desc=f"layer {mode}",
+               file=sys.stderr, mininterval=0.5,
+               bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} mm [{elapsed}<{remaining}]")
+
+    def callback(layer):
+        bar.update(round(layer.U_c * 1e3, 6) - bar.n)
+
+    return bar, callback
+
+
+def run_layer_case(case: LayerCase, out, *, progress: bool = False, note=None):
+    """Shear the layer of ``case`` into the folder ``out``.
+
+    ``note(text)`` receives the one-line notes (fixed mode forced, extrapolated laws).
+    Returns ``(status, result, mode)``: status "converged" or "not_converged" (the last
+    converged state is written and ``result["status"]`` says so), mode the wall mode applied.  Invalid input raises ValueError /
+    FileNotFoundError before anything is written."""
+    from cosserat.api import run_layer
+    from cosserat.interface import resolve_wall
+    from cosserat.layer import ConvergenceError, LayerConfig
+
+    note = note or (lambda text: None)
+    mat = load_material(case.material)
+    ev, source, rn_crit, in_range = laws_values(case.laws, case.rn)
+    wall = resolve_wall(case.bc, case.rn, A=ev["A"], B=ev["B"], C=ev["C"], regime=ev["regime"],
+                        d50=mat.d50, Rn_crit=rn_crit, couple_sign=case.couple_sign)
+    for text in wall.notes:
+        note(text)
+    if not in_range:
+        note(f"R_n = {case.rn:g} lies outside the fitted R_n range of the laws (extrapolated)")
+    nimp = case.wall_imperfection
+    if nimp is None:
+        nimp = WALL_IMPERFECTION_D50 if (wall.mode == "fixed" and mat.model != "elastic") else 0.0
+    cfg = LayerConfig(H=case.height, h=case.h, sigma_n=case.sigma_n, U_max=case.u_max,
+                      save_every=case.save_every if case.save_every > 0 else None,
+                      gamma0=WALL_IMPERFECTION_GAMMA_P if nimp > 0 else 0.0,
+                      gamma0_zone=(0.0, nimp * mat.d50))
+    cfg.check_mesh(mat)
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise NotADirectoryError(f"-o {out!r}: exists and is not a folder")
+    os.makedirs(out, exist_ok=True)
+    mat.to_toml(os.path.join(out, "material.toml"))
+    bar, callback = _progress(case, wall.mode) if progress else (None, None)
+    extra = {"laws": {"source": source, "Rn_crit": rn_crit, "evaluated": ev, "in_range": in_range},
+             "imperfection": {"gamma0": cfg.gamma0, "gamma0_zone": list(cfg.gamma0_zone),
+                              "height_d50": nimp}}
+    try:
+        _, res = run_layer(mat, wall, cfg, outdir=out, callback=callback, extra=extra)
+        status = "converged"
+    except ConvergenceError as exc:
+        res = exc.result[1]
+        status = "not_converged"
+    finally:
+        if bar is not None:
+            bar.close()
+    return status, res, wall.mode

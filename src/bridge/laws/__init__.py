@@ -1,0 +1,38 @@
+"""Wall laws A(R_n), B(R_n), C(R_n): forms, fitting, evaluation and ``laws.json``.
+
+The three interface ratios of the paper (section 5), measured in the DEM at the
+residual state, as functions of the normalized roughness R_n:
+
+* A = omega*d50/u   (rotation/slip of the wall grains),   eq 7: A ~= 0.5*R_n
+* B = u/u_x         (slip / box displacement),           eq 8: B = 1 - R_n
+* C = t'*d50/m'     (wall force / wall moment),          eq 9: C = 1/R_n
+
+valid for 0 <= R_n < R_n,crit = 0.75; for R_n >= R_n,crit the wall is fully rough
+(omega = u = v = 0).  :meth:`Laws.evaluate` applies that regime switch and clamps
+A >= 0 and 0 <= B <= 1.  At R_n = 0 the singular forms of C give ``float("inf")``
+(the couple-free limit d50/C = 0); JSON output writes it as the string ``"inf"``.
+
+Forms (``FORMS``) are fitted with ``scipy.optimize.curve_fit`` over a domain:
+``"interface"`` (runs with R_n < R_n,crit, the default) or ``"all"`` (every run,
+e.g. the paper's "hyperbolic in 0 <= R_n <= 2" description of B).  Weights: the
+per-run standard errors ``<q>_err`` with ``absolute_sigma=True`` when every run has
+them; otherwise A and B are weighted uniformly and C relatively (sigma ~ C, since C
+spans decades), and the standard errors are scaled by the residual scatter.
+AIC (and AICc) compare forms fitted to the same points.
+
+
+Modules: :mod:`~bridge.laws.forms` (the forms), :mod:`~bridge.laws.model` (one law, the set,
+``laws.json``), :mod:`~bridge.laws.fit` (fitting), :mod:`~bridge.laws.table` (the fit table text).
+"""
+from .fit import (Points, check_forms, fit_law, fit_laws, fit_paper, fit_points, fit_quantity,
+                  paper_points, points_from_stats)
+from .forms import (DEFAULT_CANDIDATES, DOMAINS, FORMS, FULLY_ROUGH, PAPER_FORMS, QUANTITIES,
+                    RN_CRIT, Form, LawsError, get_form)
+from .model import SCHEMA, SCHEMA_VERSION, Law, Laws, dumps_evaluation
+from .table import fit_table, format_laws, format_points
+
+__all__ = ["Points", "check_forms", "fit_law", "fit_laws", "fit_paper", "fit_points",
+           "fit_quantity", "paper_points", "points_from_stats", "DEFAULT_CANDIDATES", "DOMAINS",
+           "FORMS", "FULLY_ROUGH", "PAPER_FORMS", "QUANTITIES", "RN_CRIT", "Form", "LawsError",
+           "get_form", "SCHEMA", "SCHEMA_VERSION", "Law", "Laws", "dumps_evaluation",
+           "fit_table", "format_laws", "format_points"]

@@ -1,0 +1,289 @@
+"""Fitting the law forms to measured A, B, C points (scipy ``curve_fit``, AIC)."""
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import warnings
+from dataclasses import dataclass, replace
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from .. import reference
+from .forms import DEFAULT_CANDIDATES, DOMAINS, QUANTITIES, RN_CRIT, LawsError, get_form
+from .model import Law, Laws
+
+__all__ = ["Points", "fit_law", "fit_quantity", "check_forms", "fit_points",
+           "points_from_stats", "fit_laws", "paper_points", "fit_paper"]
+
+
+# ---- points and fitting -------------------------------------------------------------
+@dataclass(frozen=True)
+class Points:
+    """Measured values of one quantity: R_n, value (NaN = undefined), optional std. error."""
+    quantity: str
+    Rn: np.ndarray
+    value: np.ndarray
+    err: np.ndarray | None = None
+
+    def select(self, domain: str, Rn_crit: float, positive_Rn: bool = False) -> "Points":
+        m = np.isfinite(self.value)
+        if domain == "interface":
+            m &= self.Rn < Rn_crit
+        if positive_Rn:
+            m &= self.Rn > 0
+        return Points(self.quantity, self.Rn[m], self.value[m],
+                      None if self.err is None else self.err[m])
+
+
+def _clean(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def fit_law(points: Points, form: str, domain: str = "interface",
+            Rn_crit: float = RN_CRIT) -> Law:
+    """Fit one form to ``points`` over ``domain`` with scipy.optimize.curve_fit.
+
+    Raises :class:`LawsError` when there are too few points (n <= number of
+    parameters), fewer distinct R_n than parameters, or the fit does not converge.
+    """
+    from scipy.optimize import OptimizeWarning, curve_fit
+
+    spec = get_form(points.quantity, form)
+    if domain not in DOMAINS:
+        raise LawsError(f"unknown fit domain {domain!r}; known: {', '.join(DOMAINS)}")
+    pts = points.select(domain, Rn_crit, positive_Rn=spec.singular_at_zero)
+    excluded = ()
+    if points.quantity == "C" and np.any(pts.value <= 0):
+        # the C forms are positive: a wall couple of the opposite sense (C <= 0, e.g.
+        # counter-rotating grains trapped in rough grooves) is outside the law; record it
+        bad = pts.value <= 0
+        excluded = tuple({"Rn": float(r), "value": float(v), "reason": "C <= 0: the wall couple "
+                          "has the opposite sense to t' (outside the positive C laws)"}
+                         for r, v in zip(pts.Rn[bad], pts.value[bad]))
+        pts = Points(pts.quantity, pts.Rn[~bad], pts.value[~bad],
+                     None if pts.err is None else pts.err[~bad])
+    x, y = pts.Rn, pts.value
+    n, k = len(x), len(spec.params)
+    where = ("0 <= R_n < %g" % Rn_crit) if domain == "interface" else "all R_n"
+    if n <= k:
+        raise LawsError(f"{spec.symbolic} ({form}) needs at least {k + 1} points with "
+                        f"{where}{' and R_n > 0' if spec.singular_at_zero else ''}; got {n}")
+    if len(np.unique(x)) < k:
+        raise LawsError(f"{spec.symbolic} ({form}) needs {k} distinct R_n; got "
+                        f"{len(np.unique(x))}")
+    if pts.err is not None:
+        sigma, absolute = pts.err, True
+        how = f"per-run standard errors {points.quantity}_err (absolute_sigma)"
+        if np.any(sigma <= 0):
+            raise LawsError(f"{points.quantity}_err must be > 0 to weight the fit; got "
+                            f"{sigma.min():g}")
+    elif points.quantity == "C":
+        if np.any(y <= 0):
+            raise LawsError(f"C must be > 0 for relative weights; got {y.min():g} "
+                            f"at R_n = {x[np.argmin(y)]:g}")
+        sigma, absolute = np.abs(y), False
+        how = "relative (sigma ~ C), scaled by the residual scatter"
+    else:
+        sigma, absolute = None, False
+        how = "uniform, scaled by the residual scatter"
+
+    lo, hi = (np.asarray(b, float) for b in spec.bounds)
+    p0 = np.asarray(spec.p0(x, y), float)
+    span = np.where(np.isfinite(hi - lo), hi - lo, np.maximum(1.0, np.abs(p0)))
+    p0 = np.clip(np.nan_to_num(p0, nan=1.0), lo + 1e-6 * span, hi - 1e-6 * span)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OptimizeWarning)
+        try:
+            popt, pcov = curve_fit(spec.func, x, y, p0=p0, sigma=sigma,
+                                   absolute_sigma=absolute, bounds=(lo, hi), max_nfev=20000,
+                                   xtol=1e-14, ftol=1e-14, gtol=1e-14)
+        except (RuntimeError, ValueError) as exc:
+            raise LawsError(f"fit of {spec.symbolic} did not converge: {exc}") from None
+    if not np.all(np.isfinite(pcov)):
+        raise LawsError(f"{spec.symbolic}: parameters not determined by the data "
+                        f"(n = {n}, R_n = {sorted(set(x.tolist()))})")
+
+    w = np.ones_like(y) if sigma is None else 1.0 / np.asarray(sigma) ** 2
+    r = y - spec.func(x, *popt)
+    chi2 = float(np.sum(w * r * r))
+    ybar = np.sum(w * y) / np.sum(w)
+    sst = float(np.sum(w * (y - ybar) ** 2))
+    K = k if absolute else k + 1          # unknown error scale counts as a parameter
+    if absolute:
+        aic = chi2 + 2 * K
+    else:
+        aic = n * math.log(chi2 / n) + 2 * K if chi2 > 0 else -math.inf
+    aicc = aic + 2 * K * (K + 1) / (n - K - 1) if n - K - 1 > 0 else math.nan
+    names = spec.params
+    return Law(
+        quantity=points.quantity, form=form, domain=domain, Rn_crit=Rn_crit,
+        params={p: float(v) for p, v in zip(names, popt)},
+        stderr={p: _clean(math.sqrt(max(pcov[i, i], 0.0))) for i, p in enumerate(names)},
+        Rn_range=(float(x.min()), float(x.max())),
+        r2=_clean(1.0 - chi2 / sst) if sst > 0 else None,
+        aic=_clean(aic), aicc=_clean(aicc), n_points=n, chi2_dof=_clean(chi2 / (n - k)),
+        sigma=how, cov=tuple(tuple(float(c) for c in row) for row in pcov), excluded=excluded)
+
+
+def fit_quantity(points: Points, candidates: Sequence[tuple[str, str]],
+                 Rn_crit: float = RN_CRIT) -> Law:
+    """Fit the first (form, domain) as the primary law, the rest as alternatives.
+
+    The primary fit must succeed; an alternative that cannot be fitted (too few
+    points, ...) is listed in ``skipped`` with the reason.
+    """
+    (form, domain), rest = candidates[0], candidates[1:]
+    primary = fit_law(points, form, domain, Rn_crit)
+    alts, skipped = [], []
+    for f, d in rest:
+        try:
+            alts.append(fit_law(points, f, d, Rn_crit))
+        except LawsError as exc:
+            skipped.append({"form": f, "domain": d, "reason": str(exc)})
+    return replace(primary, alternatives=tuple(alts), skipped=tuple(skipped))
+
+
+def check_forms(forms: Mapping[str, str]) -> None:
+    """Raise LawsError unless ``forms`` maps A/B/C to known "form" or "form:domain"."""
+    for q, f in forms.items():
+        if q not in QUANTITIES:
+            raise LawsError(f"unknown quantity {q!r} in forms; known: A, B, C")
+        _candidates(q, f)
+
+
+def _candidates(quantity: str, primary: str | None) -> tuple:
+    """Default candidates, with ``primary`` ("form" or "form:domain") moved first."""
+    cands = list(DEFAULT_CANDIDATES[quantity])
+    if primary:
+        f, _, d = primary.partition(":")
+        d = d or "interface"
+        get_form(quantity, f)
+        if d not in DOMAINS:
+            raise LawsError(f"unknown fit domain {d!r} in {quantity}={primary}; "
+                            f"known: {', '.join(DOMAINS)}")
+        if (f, d) in cands:
+            cands.remove((f, d))
+        cands.insert(0, (f, d))
+    return tuple(cands)
+
+
+def _tool_version() -> str:
+    try:
+        from importlib.metadata import version
+        return f"dembc {version('dembc')}"
+    except Exception:  # pragma: no cover - not installed
+        return "dembc (unknown version)"
+
+
+def fit_points(points: Mapping[str, Points], Rn_crit: float = RN_CRIT,
+               forms: Mapping[str, str] | None = None,
+               provenance: Mapping | None = None) -> "Laws":
+    """Fit A, B and C from per-quantity points; ``forms`` picks the primary form of
+    each quantity as "form" or "form:domain" (default: the paper's forms, interface)."""
+    if not (isinstance(Rn_crit, (int, float)) and math.isfinite(Rn_crit) and Rn_crit > 0):
+        raise LawsError(f"Rn_crit must be a number > 0; got {Rn_crit!r}")
+    forms = dict(forms or {})
+    check_forms(forms)
+    laws = {q: fit_quantity(points[q], _candidates(q, forms.get(q)), Rn_crit)
+            for q in QUANTITIES}
+    prov = {"tool": _tool_version(),
+            "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            **dict(provenance or {})}
+    return Laws(A=laws["A"], B=laws["B"], C=laws["C"], Rn_crit=float(Rn_crit),
+                provenance=prov)
+
+
+def points_from_stats(runs: Sequence, Rn_crit: float = RN_CRIT) -> dict[str, Points]:
+    """Check a set of :class:`~bridge.stats.InterfaceStats` and collect A, B, C points.
+
+    Errors (LawsError, naming the run): no runs; fewer than two runs with
+    R_n < Rn_crit; mixed particle models; the same run twice (same R_n, model, seed
+    and settings), above all with conflicting results; A undefined (slip u = 0) or C
+    undefined (m' = 0) for a run with 0 < R_n < Rn_crit; ``<q>_err`` given for only
+    some runs.
+    """
+    runs = list(runs)
+    if not runs:
+        raise LawsError("no runs given: pass stats.json files (or use --paper)")
+    models = sorted({s.model for s in runs})
+    if len(models) > 1:
+        counts = ", ".join(f"{m}: {sum(s.model == m for s in runs)}" for m in models)
+        raise LawsError(f"runs mix particle models ({counts}); fit one model at a time")
+    seen: dict = {}
+    for s in runs:
+        c = s.config
+        key = (c.model, c.Rn, c.seed, c.d50, c.sigma_n, c.e0, c.box, c.mode, c.velocity,
+               c.density_scaling)
+        if key in seen:
+            o = seen[key]
+            diff = [q for q in QUANTITIES if o.value(q) != s.value(q)]
+            what = (f"conflicting values ({', '.join(f'{q}: {o.value(q)} vs {s.value(q)}' for q in diff)})"
+                    if diff else "identical results (listed twice?)")
+            raise LawsError(f"duplicate run at R_n = {c.Rn:g} (same model, seed and "
+                            f"settings): {o.label} and {s.label} with {what}")
+        seen[key] = s
+    inside = [s for s in runs if s.Rn < Rn_crit]
+    if len(inside) < 2:
+        raise LawsError(f"need at least 2 runs with 0 <= R_n < {Rn_crit:g} to fit the laws "
+                        f"with standard errors; got {len(inside)} of {len(runs)} run(s)"
+                        + (f" ({inside[0].label})" if inside else ""))
+    for s in inside:
+        if s.results.A is None:
+            raise LawsError(f"{s.label}: slip u = 0 at R_n = {s.Rn:g} < {Rn_crit:g}, so "
+                            f"A = omega*d50/u is undefined (a fully rough wall); drop the "
+                            f"run or lower --rn-crit below {s.Rn:g}")
+        if s.results.C is None and s.Rn > 0:
+            raise LawsError(f"{s.label}: m' = 0 at R_n = {s.Rn:g} < {Rn_crit:g}, so "
+                            f"C = t'*d50/m' is undefined; drop the run")
+    Rn = np.array([s.Rn for s in runs], float)
+    out = {}
+    for q in QUANTITIES:
+        val = np.array([np.nan if s.value(q) is None else s.value(q) for s in runs], float)
+        defined = [s for s in runs if s.value(q) is not None]    # null A, C carry no error
+        given = [s.err(q) is not None for s in defined]
+        if any(given) and not all(given):
+            missing = next(s.label for s, g in zip(defined, given) if not g)
+            raise LawsError(f"{q}_err is given in {sum(given)} of {len(defined)} runs that have "
+                            f"{q} (not in {missing}); give it in all of them or in none")
+        err = None
+        if given and all(given):
+            err = np.array([np.nan if s.value(q) is None else s.err(q) for s in runs], float)
+            bad = [s.label for s in defined if s.err(q) <= 0]
+            if bad:
+                raise LawsError(f"{bad[0]}: {q}_err = 0 cannot weight the fit (give a "
+                                f"positive standard error or none)")
+        out[q] = Points(q, Rn, val, err)
+    return out
+
+
+def fit_laws(runs: Sequence, Rn_crit: float = RN_CRIT,
+             forms: Mapping[str, str] | None = None) -> "Laws":
+    """Fit A, B, C from DEM runs (:class:`~bridge.stats.InterfaceStats`)."""
+    runs = list(runs)
+    pts = points_from_stats(runs, Rn_crit)
+    prov = {"source": "runs", "model": runs[0].model, "Rn_crit": float(Rn_crit),
+            "runs": [{"path": s.path, "Rn": s.Rn, "model": s.model, "seed": s.config.seed,
+                      "schema_version": s.schema_version} for s in runs]}
+    return fit_points(pts, Rn_crit, forms, prov)
+
+
+def paper_points(model: str = "clumps") -> dict[str, Points]:
+    """The paper's reported A (Table 3), B (section 4.2.2) and C (section 4.2.5) points."""
+    out = {}
+    for q in QUANTITIES:
+        pts = reference.points(q, model)
+        if not pts:
+            raise LawsError(f"the paper reports no {q} values for {model}")
+        out[q] = Points(q, np.array([p[0] for p in pts]), np.array([p[1] for p in pts]))
+    return out
+
+
+def fit_paper(Rn_crit: float = RN_CRIT, forms: Mapping[str, str] | None = None,
+              model: str = "clumps") -> "Laws":
+    """Fit the laws to the paper's own reported values (clumps by default)."""
+    prov = {"source": "paper", "model": model, "Rn_crit": float(Rn_crit), "runs": [],
+            "data": "Table 3 (A), section 4.2.2 slip percentages (B), section 4.2.5 "
+                    "(C at R_n = 2, 0.1, 0.01)", "reference": reference.CITATION}
+    return fit_points(paper_points(model), Rn_crit, forms, prov)

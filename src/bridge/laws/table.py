@@ -1,0 +1,117 @@
+"""The fit table text of ``dembc fit`` (and ``OUT/fit_<model>.txt``): each fitted form with its
+coefficients, R², AIC against the alternatives, beside the paper's eqs 7-9 and Table 3."""
+from __future__ import annotations
+
+import math
+
+from .. import reference
+from .model import Laws
+
+__all__ = ["format_laws", "format_points", "fit_table"]
+
+_EQ = {"A": "eq 7", "B": "eq 8", "C": "eq 9"}
+
+
+def _num(x, fmt="{:.4g}") -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, float) and math.isinf(x):
+        return "inf"
+    if isinstance(x, float) and math.isnan(x):
+        return "-"
+    return fmt.format(x)
+
+
+def _coeffs(law) -> str:
+    return ", ".join(f"{p} = {_num(v)}" + (f" ± {_num(law.stderr.get(p), '{:.2g}')}"
+                                           if law.stderr.get(p) is not None else "")
+                     for p, v in law.params.items())
+
+
+def format_laws(laws) -> str:
+    """The law table: each fitted form beside the paper's equation."""
+    paper = Laws.paper()
+    head = (f"{'law':<4} {'form':<20} {'expression':<30} {'coefficients ± s.e.':<38} "
+            f"{'R²':>6} {'AIC':>8} {'ΔAIC':>6} {'n':>3}  R_n range")
+    lines = [head, "-" * len(head)]
+    for q in ("A", "B", "C"):
+        law = laws.law(q)
+        fits = [law, *law.alternatives]
+        best = {}
+        for f in fits:            # AIC is comparable only among fits to the same points
+            if f.aic is not None:
+                key = (f.domain, f.n_points)
+                best[key] = min(best.get(key, math.inf), f.aic)
+        for i, f in enumerate(fits):
+            key = (f.domain, f.n_points)
+            daic = None if f.aic is None or key not in best else f.aic - best[key]
+            name = f"{f.form}{'*' if i == 0 else ''} [{f.domain}]"
+            lines.append(f"{q if i == 0 else '':<4} {name:<20} {f.expression:<30} "
+                         f"{_coeffs(f):<38} {_num(f.r2, '{:.3f}'):>6} "
+                         f"{_num(f.aic, '{:.1f}'):>8} {_num(daic, '{:.1f}'):>6} "
+                         f"{f.n_points:>3}  [{f.Rn_range[0]:g}, {f.Rn_range[1]:g}]")
+        for s in law.skipped:
+            lines.append(f"{'':<4} {s['form'] + ' [' + s['domain'] + ']':<20} not fitted: "
+                         f"{s['reason']}")
+        p = paper.law(q)
+        note = ""
+        if p.form == law.form:
+            (name, pv), = p.params.items()
+            se = law.stderr.get(name)
+            if se:
+                note = (f"{name} = {pv:g}: {(pv - law.params[name]) / se:+.1f} s.e. from the "
+                        f"fit; paper/fit = {pv / law.params[name]:.2f}")
+        lines.append(f"{'':<4} {_EQ[q] + ' (paper)':<20} {p.expression:<30} {note}")
+    lines.append(f"* = written as the law.  R_n >= {laws.Rn_crit:g}: fully rough, "
+                 f"omega = u = v = 0.  ΔAIC: against the best fit to the same points.")
+    lines += [f"weights {q}: {laws.law(q).sigma}" for q in ("A", "B", "C")]
+    for q in ("A", "B", "C"):
+        for e in laws.law(q).excluded:
+            lines.append(f"excluded from {q}: R_n = {e['Rn']:g}, {q} = {e['value']:.4g} ({e['reason']})")
+    return "\n".join(lines)
+
+
+def format_points(laws, points, labels=None) -> str:
+    """Data, fitted law, eqs 7-9 and the paper's points at each R_n (regime-aware)."""
+    paper = Laws.paper()
+    rows = []          # (Rn, label, {q: value or None})
+    def clean(v):
+        return None if v is None or math.isnan(v) else float(v)
+    if labels is not None:          # one row per run: all quantities share the run order
+        for i, rn in enumerate(points["A"].Rn):
+            rows.append((float(rn), labels[i],
+                         {q: clean(points[q].value[i]) for q in ("A", "B", "C")}))
+    else:                           # reference points: look each quantity up by R_n
+        for rn in sorted({float(r) for q in ("A", "B", "C") for r in points[q].Rn}):
+            vals = {}
+            for q in ("A", "B", "C"):
+                hit = [v for r, v in zip(points[q].Rn, points[q].value) if r == rn]
+                vals[q] = clean(hit[0]) if hit else None
+            rows.append((rn, "", vals))
+    have = {r[0] for r in rows}
+    for rn in reference.RN:
+        if rn not in have:
+            rows.append((rn, "", {q: None for q in ("A", "B", "C")}))
+    rows.sort(key=lambda r: (-r[0], r[1]))
+    head = "  ".join(f"{q + ' ' + c:>7}" for q in ("A", "B", "C")
+                     for c in ("data", "fit", _EQ[q].replace(" ", ""), "paper"))
+    head = f"{'R_n':>6}  {head}  {'regime':<11} run"
+    lines = [head, "-" * len(head)]
+    for rn, label, vals in rows:
+        fit, eq = laws.evaluate(rn), paper.evaluate(rn)
+        cells = []
+        for q in ("A", "B", "C"):
+            cells += [_num(vals[q], "{:.3g}"), _num(fit[q], "{:.3g}"), _num(eq[q], "{:.3g}"),
+                      _num(reference.value(q, rn, "clumps"), "{:.3g}")]
+        lines.append(f"{rn:>6g}  " + "  ".join(f"{c:>7}" for c in cells)
+                     + f"  {fit['regime']:<11} {label}")
+    lines.append("(fit and eq columns are what the FE applies: A = B = 0 when fully rough; "
+                 "paper = clumps, Table 3, section 4.2.2, section 4.2.5)")
+    return "\n".join(lines)
+
+
+def fit_table(laws, points, title: str, labels=None) -> str:
+    """The whole fit text: title, law table, per-R_n points."""
+    return (f"dembc fit: {title}\n"
+            f"fit range 0 <= R_n < {laws.Rn_crit:g} (domain 'interface'); 'all' = every R_n\n\n"
+            f"{format_laws(laws)}\n\n{format_points(laws, points, labels)}")
