@@ -332,7 +332,7 @@ def _laws_dict():
     (lambda d: d.pop("B"), "'B': missing"),
     (lambda d: d["A"].update(form="cubic"), "'A.form': must be one of linear, power"),
     (lambda d: d["C"]["params"].update(p=1.0), "'C.params': must hold exactly c"),
-    (lambda d: d["B"]["params"].update(b="1"), "'B.params.b': must be a finite number"),
+    (lambda d: d["B"]["params"].update(b="1"), "'B.params.b': must be a number"),
     (lambda d: d["A"].update(Rn_crit=0.5), "'A.Rn_crit': 0.5 differs from the top-level"),
     (lambda d: d["A"].update(Rn_range=[0.5, 0.1]), "'A.Rn_range'"),
     (lambda d: d.update(Rn_crit=-1), "'Rn_crit': must be a number > 0"),

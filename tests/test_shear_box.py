@@ -1,7 +1,6 @@
 """The interface shear scenario (issue 4): geometry, servo, resume, bad input."""
 import json
 import math
-import os
 import shutil
 
 import numpy as np
@@ -91,17 +90,17 @@ class _FakeCompaction:
 def test_compaction_stops_at_the_first_block_inside_the_band_without_waiting_for_sigma_n():
     cfg = sb.make_config("quick", Rn=1.0, model="clumps")
     fake = _FakeCompaction(0.605, cfg)
-    blocks, why = sb._equilibrate(fake, 60, e_stop=cfg.e0 + cfg.e0_tol)
+    blocks, why = sb.equilibrate(fake, 60, e_stop=cfg.e0 + cfg.e0_tol)
     # 0.595, 0.585, 0.575, 0.565, 0.555: the fifth block is the first with e <= 0.56
     assert (blocks, why) == (5, "target")
     assert abs(fake.e - 0.555) < 1e-12
     # without the band the same packing runs to the block limit (sigma_n never settles)
     fake = _FakeCompaction(0.605, cfg)
-    assert sb._equilibrate(fake, 7) == (7, "max_blocks")
+    assert sb.equilibrate(fake, 7) == (7, "max_blocks")
 
 
 def test_config_validation_messages():
-    with pytest.raises(ValueError, match="R_n = -0.1"):
+    with pytest.raises(ValueError, match=r"Rn: -0.1 is out of range \(h_g/d50, >= 0\)"):
         sb.make_config("quick", Rn=-0.1)
     with pytest.raises(ValueError, match="unknown preset"):
         sb.make_config("huge", Rn=0.5)
@@ -111,7 +110,7 @@ def test_config_validation_messages():
         sb.make_config("quick", Rn=0.5, overrides={"e0": 0.2})
     with pytest.raises(ValueError, match="unknown shear-test parameter"):
         sb.make_config("quick", Rn=0.5, overrides={"heigth": 0.01})
-    with pytest.raises(ValueError, match="servo_vmax_factor = 0"):
+    with pytest.raises(ValueError, match="servo_vmax_factor: 0 is out of range"):
         sb.make_config("quick", overrides={"servo_vmax_factor": 0.0})
     cfg = sb.make_config("quick", Rn=0.5, model="clumps")
     assert cfg.grain_friction == 26.0 and cfg.mode == "periodic"
@@ -122,7 +121,7 @@ def test_config_validation_messages():
 
 
 @pytest.mark.parametrize("args,match", [
-    (["--rn", "-1"], "R_n = -1"),
+    (["--rn", "-1"], "Rn: -1 is out of range"),
     (["--rn", "0.5", "--preset", "nope"], "unknown preset"),
     (["--rn", "0.5", "--set", "length=1e-3"], "smaller than 4 d_max"),
     (["--rn", "0.5", "--set", "e0=0.1"], "below what the grading"),
@@ -207,19 +206,19 @@ def test_resume_after_interruption_matches_uninterrupted_run(tiny_run):
         pass
 
     calls = {"n": 0}
-    orig = sb._ProgressBar.update
+    orig = sb.ProgressBar.update
 
     def interrupt(self, u, row, sps):
         calls["n"] += 1
         if calls["n"] == 12:
             raise KeyboardInterrupt
 
-    sb._ProgressBar.update = interrupt
+    sb.ProgressBar.update = interrupt
     try:
         with pytest.raises(KeyboardInterrupt):
             sb.run_shear(cfg, b, resume=True, progress=True, log=lambda *a: None)
     finally:
-        sb._ProgressBar.update = orig
+        sb.ProgressBar.update = orig
     assert (b / "checkpoint.npz").exists() and not (b / "stats.json").exists()
     # the per-grain bookkeeping sits in the npz beside the engine state, not in the JSON
     ck = json.loads((b / "checkpoint.json").read_text())
@@ -250,7 +249,7 @@ def test_checkpoints_of_before_the_npz_bookkeeping_still_resume():
 def test_sweep_threads_follow_set_threads_else_cores_over_jobs(monkeypatch):
     import os
 
-    from bridge.commands.sweep import case_threads
+    from bridge.cases import case_threads
 
     monkeypatch.setattr(os, "cpu_count", lambda: 8)
     assert case_threads({}, 1) == 8
@@ -272,7 +271,7 @@ def test_sweep_worker_exits_when_the_sweep_is_killed(tmp_path):
     script.write_text(f"""
 import multiprocessing as mp, os, time
 def child(ppid, path):
-    from bridge.commands.sweep import watch_parent
+    from bridge.cases import watch_parent
     watch_parent(ppid)
     open(path, "w").write(str(os.getpid()))
     time.sleep(60)

@@ -1,7 +1,29 @@
 """bridge: DEM interface statistics -> fitted wall laws A, B, C (paper eqs 7-9) -> FE.
 
 Reads DEM run folders (``stats.json``), fits the boundary-condition laws, writes
-``laws.json``, and hosts the ``dembc`` command line (``bridge.cli``).  Imports of
-``dem`` and ``cosserat`` happen lazily inside the subcommands that need them.
+``laws.json``, runs the FE layer with them, drives the whole chain (``pipeline``) and
+writes the report; the ``dembc`` command line (``bridge.cli``, ``bridge.commands``) is a
+thin layer over these modules, which never import it.  The public names below load their
+module on first use, so ``import bridge`` imports neither ``dem`` nor ``cosserat``.
+
+Modules: ``stats`` (the stats.json contract), ``laws`` (forms, fits, laws.json, fit table),
+``reference`` (the paper's numbers), ``cases`` (case folders, the worker pool), ``fe`` (one
+FE case), ``pipeline`` (sweep -> fit -> FE -> report), ``report`` (figures and tables),
+``triax`` and ``calibrate`` (triaxial runs -> FE material).
 """
-__all__: list[str] = []
+from dembc_common.lazy import lazy_exports
+
+#: public name -> module that defines it
+_PUBLIC = {
+    "InterfaceStats": "stats", "StatsError": "stats", "read_stats": "stats",
+    "Laws": "laws", "Law": "laws", "LawsError": "laws", "Points": "laws", "fit_laws": "laws",
+    "fit_paper": "laws", "fit_points": "laws", "points_from_stats": "laws",
+    "paper_points": "laws", "fit_table": "laws",
+    "Case": "cases", "run_case": "cases", "run_cases": "cases", "case_name": "cases",
+    "LayerCase": "fe", "run_layer_case": "fe",
+    "Settings": "pipeline", "make_settings": "pipeline", "run_pipeline": "pipeline",
+    "collect": "report", "write_report": "report",
+}
+
+__all__ = sorted(_PUBLIC)
+__getattr__, __dir__ = lazy_exports(__name__, _PUBLIC)

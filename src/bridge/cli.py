@@ -29,8 +29,16 @@ def _load(name: str):
         raise
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``dembc <cmd>: error: <message>`` and exit status 2
+    (the usage is one ``--help`` away instead of printed above every error)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> tuple[argparse.ArgumentParser, dict]:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="dembc",
         description="DEM of sand against rough walls -> Cosserat FE wall boundary conditions.")
     parser.add_argument("--traceback", action="store_true",
@@ -50,7 +58,10 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
 
 def main(argv: list[str] | None = None) -> int:
     parser, modules = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:              # --help, or a one-line usage error (exit 2)
+        return exc.code if isinstance(exc.code, int) else 2
     if not args.command:
         parser.print_help()
         return 2

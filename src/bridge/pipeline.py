@@ -142,9 +142,11 @@ def make_settings(out, preset="quick", rns=None, models=None, jobs=1, overrides=
             raise ValueError(f"--dem {dem}: is the output folder itself; give the sweep folder "
                              "and another -o")
         dem = os.fspath(dem)
-    return Settings(out=os.fspath(out), preset=preset, rns=rns, models=models, jobs=jobs,
-                    overrides=dict(overrides or {}), fe_bc=fe_bc, material=material,
-                    rn_crit=float(rn_crit), dem=dem)
+    s = Settings(out=os.fspath(out), preset=preset, rns=rns, models=models, jobs=jobs,
+                 overrides=dict(overrides or {}), fe_bc=fe_bc, material=material,
+                 rn_crit=float(rn_crit), dem=dem)
+    dem_configs(s)                      # every case's parameters, checked by type and range
+    return s
 
 
 # ---------------------------------------------------------------------------- helpers

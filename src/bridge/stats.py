@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from dembc_common.files import atomic_write_text
-from dembc_common.validate import Range, check_int, check_number
+from dembc_common.validate import Range, check_int, check_number, check_schema
 
 SCHEMA = "dembc.interface_stats"
 SCHEMA_VERSION = 1
@@ -245,17 +245,7 @@ def _choice(sec: Mapping, key: str, where: str, source: str, choices) -> str:
 def _parse(data: Any, source: str, path: str | None = None) -> InterfaceStats:
     if not isinstance(data, dict):
         raise StatsError(f"{source}: not a stats object (top level is {type(data).__name__})")
-    if data.get("schema") != SCHEMA:
-        raise _fail(source, "schema", f"must be {SCHEMA!r}, got {data.get('schema')!r}"
-                    + (" (missing)" if "schema" not in data else ""))
-    ver = data.get("schema_version")
-    if isinstance(ver, bool) or not isinstance(ver, int):
-        raise _fail(source, "schema_version", f"must be an integer, got {ver!r}")
-    if ver > SCHEMA_VERSION:
-        raise _fail(source, "schema_version",
-                    f"{ver} is newer than this dembc reads ({SCHEMA_VERSION}); upgrade dembc")
-    if ver < 1:
-        raise _fail(source, "schema_version", f"must be >= 1, got {ver}")
+    ver = check_schema(data, SCHEMA, SCHEMA_VERSION, fail=lambda n, why: _fail(source, n, why))
 
     cfg = _section(data, "config", source)
     nums = {k: _number(cfg, k, "config", source, rng) for k, rng in _CONFIG_NUM.items()}

@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
-__all__ = ["ConfigError", "Range", "param", "check_number", "check_int", "validate_fields",
+__all__ = ["ConfigError", "Range", "param", "check_number", "check_int", "check_schema", "validate_fields",
            "validate_instance", "schema_of"]
 
 
@@ -175,3 +175,20 @@ def validate_instance(obj, fail: Callable[[str, str], Exception] = _default_fail
     """Check every field of a built dataclass against its schema (from ``__post_init__``)."""
     for name, (t, spec) in schema_of(type(obj)).items():
         _check_value(name, t, spec, getattr(obj, name), fail)
+
+
+def check_schema(data: Mapping, schema: str, version: int,
+                 fail: Callable[[str, str], Exception] = _default_fail) -> int:
+    """The ``schema`` / ``schema_version`` header of a file dembc wrote: the schema name must
+    match and the version be an integer from 1 to ``version`` (a newer file asks for a newer
+    dembc).  Returns the version."""
+    if data.get("schema") != schema:
+        raise fail("schema", f"must be {schema!r}, got {data.get('schema')!r}"
+                   + (" (missing)" if "schema" not in data else ""))
+    ver = data.get("schema_version")
+    if isinstance(ver, bool) or not isinstance(ver, int) or ver < 1:
+        raise fail("schema_version", f"must be an integer >= 1, got {ver!r}")
+    if ver > version:
+        raise fail("schema_version",
+                   f"{ver} is newer than this dembc reads ({version}); upgrade dembc")
+    return ver

@@ -30,6 +30,11 @@ def run(args) -> int:
 
     ov = overrides(args.config, args.set)
     if args.threads:
+        if "threads" in ov and ov["threads"] != args.threads:
+            from dembc_common.validate import ConfigError
+
+            raise ConfigError(f"--set threads={ov['threads']} (or threads in --config) conflicts "
+                              f"with --threads {args.threads}: give threads once")
         ov["threads"] = args.threads
     from dem.scenarios.shear_box import make_config, run_shear
 

@@ -11,6 +11,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from dembc_common.files import atomic_write_text
+from dembc_common.validate import check_number, check_schema
 
 from .. import reference
 from .forms import DOMAINS, FORMS, FULLY_ROUGH, QUANTITIES, RN_CRIT, Form, LawsError, get_form
@@ -193,12 +194,8 @@ def _lfail(source: str, where: str, why: str) -> LawsError:
 
 
 def _opt_num(d: Mapping, key: str, where: str, source: str) -> float | None:
-    v = d.get(key)
-    if v is None:
-        return None
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise _lfail(source, f"{where}.{key}", f"must be a finite number or null, got {v!r}")
-    return float(v)
+    return check_number(d.get(key), f"{where}.{key}", nullable=True,
+                        fail=lambda n, why: _lfail(source, n, why))
 
 
 def _parse_law(d: Any, q: str, where: str, source: str, Rn_crit: float,
@@ -215,8 +212,7 @@ def _parse_law(d: Any, q: str, where: str, source: str, Rn_crit: float,
         raise _lfail(source, f"{where}.params", f"must hold exactly {', '.join(spec.params)}"
                      f" for form {form!r}; got {params!r}")
     for k, v in params.items():
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise _lfail(source, f"{where}.params.{k}", f"must be a finite number, got {v!r}")
+        check_number(v, f"{where}.params.{k}", fail=lambda n, why: _lfail(source, n, why))
     if not isinstance(stderr, dict):
         raise _lfail(source, f"{where}.stderr", "must be an object")
     stderr = {k: _opt_num(stderr, k, f"{where}.stderr", source) for k in stderr}
@@ -256,14 +252,7 @@ def _parse_law(d: Any, q: str, where: str, source: str, Rn_crit: float,
 def _parse_laws(data: Any, source: str) -> Laws:
     if not isinstance(data, dict):
         raise LawsError(f"{source}: not a laws object")
-    if data.get("schema") != SCHEMA:
-        raise _lfail(source, "schema", f"must be {SCHEMA!r}, got {data.get('schema')!r}")
-    ver = data.get("schema_version")
-    if isinstance(ver, bool) or not isinstance(ver, int) or ver < 1:
-        raise _lfail(source, "schema_version", f"must be an integer >= 1, got {ver!r}")
-    if ver > SCHEMA_VERSION:
-        raise _lfail(source, "schema_version", f"{ver} is newer than this dembc reads "
-                     f"({SCHEMA_VERSION}); upgrade dembc")
+    check_schema(data, SCHEMA, SCHEMA_VERSION, fail=lambda n, why: _lfail(source, n, why))
     crit = data.get("Rn_crit")
     if isinstance(crit, bool) or not isinstance(crit, (int, float)) or not (
             math.isfinite(crit) and crit > 0):
