@@ -19,53 +19,37 @@ CITATION = ("Grabowski A, Nitka M, Tejchman J (2021) Comparative 3D DEM simulati
 #: Normalized roughness R_n of the seven DEM runs (section 4.2, Table 2).
 RN = (2.0, 1.0, 0.75, 0.50, 0.25, 0.10, 0.01)
 
-#: Table 2: peak wall friction angle phi_w,max [deg]; spheres in parentheses there.
-PHI_PEAK_DEG = {
-    "clumps": (49.0, 47.5, 45.5, 42.0, 31.5, 23.5, 18.0),
-    "spheres": (49.0, 49.0, 49.0, 44.0, 31.0, 23.0, 18.0),
-}
+# The per-R_n values (Tables 2 and 3, section 4.2) are data: ``paper_values.csv`` beside
+# this module, one row per quantity and model, columns over RN, the source in each row.
+# Notes from the text: A of spheres is huge at R_n >= 1 because the slip u -> 0 there
+# (section 4.2.2); slip of clumps (Fig. 15a) "about 0 %, 7 %, 14 %, 35 %, 70 %, 95 % and
+# 99 %", of spheres (Fig. 15b) only in words ("similar for R_n <= 0.25, slightly lower
+# above"); C (Fig. 24C) of clumps "between 1.0 (R_n = 2) and 40 (R_n = 0.01) and between 1.0
+# (R_n = 2) and 8.0 (R_n = 0.10)", of spheres 4.5, 40 and 7.0; t_s of spheres (Fig. 13b)
+# only in words: bi-linear, clump zones 15-40 % thinner for R_n >= 0.5.
+def _read_table() -> dict:
+    import csv
+    from pathlib import Path
 
-#: Table 2: residual wall friction angle phi_w,res [deg].
-PHI_RES_DEG = {
-    "clumps": (32.0, 32.0, 32.0, 29.0, 24.0, 21.0, 18.0),
-    "spheres": (35.0, 35.0, 35.0, 32.0, 30.0, 20.0, 18.0),
-}
+    path = Path(__file__).with_name("paper_values.csv")
+    with path.open(newline="", encoding="utf-8") as fh:
+        rows = list(csv.reader(line for line in fh if not line.startswith("#")))
+    head, out = rows[0], {}
+    if tuple(float(r) for r in head[2:-1]) != RN:
+        raise RuntimeError(f"{path}: the R_n columns {head[2:-1]} are not {RN}")
+    for q, model, *vals, _source in rows[1:]:
+        out.setdefault(q, {})[model] = tuple(float(v) if v else None for v in vals)
+    return out
 
-#: Table 2: residual volumetric strain eps_v (3.3 % -> 0.033), dilation positive.
-EPS_V_RES = {
-    "clumps": (0.033, 0.0327, 0.028, 0.024, 0.016, 0.005, 0.0001),
-    "spheres": (0.039, 0.039, 0.039, 0.030, 0.018, 0.001, 0.0001),
-}
 
-#: Table 3: A = omega*d50/u at the residual state.  The sphere values are huge at
-#: R_n >= 1 because the slip u -> 0 there (section 4.2.2).
-A = {
-    "clumps": (0.75, 0.65, 0.40, 0.20, 0.10, 0.02, 0.01),
-    "spheres": (15000.0, 27.75, 0.85, 0.25, 0.07, 0.03, 0.01),
-}
-
-#: Section 4.2.2 (Fig. 15a): slip u as a fraction of u_x = 7 mm, B = u/u_x, clumps:
-#: "about 0 %, 7 %, 14 %, 35 %, 70 %, 95 % and 99 %".  Spheres (Fig. 15b) are given
-#: only in words ("similar for R_n <= 0.25, slightly lower above"): not tabulated.
-B = {
-    "clumps": (0.0, 0.07, 0.14, 0.35, 0.70, 0.95, 0.99),
-    "spheres": (None,) * 7,
-}
-
-#: Section 4.2.5 (Fig. 24C): C = t'*d50/m', reported only at three R_n.
-#: Clumps: "between 1.0 (R_n = 2) and 40 (R_n = 0.01) and between 1.0 (R_n = 2) and
-#: 8.0 (R_n = 0.10)"; spheres: 4.5 (R_n = 2), 40 (R_n = 0.01), 7.0 (R_n = 0.10).
-C = {
-    "clumps": (1.0, None, None, None, None, 8.0, 40.0),
-    "spheres": (4.5, None, None, None, None, 7.0, 40.0),
-}
-
-#: Section 4.2.2 (Fig. 13a): shear-zone thickness t_s / d50, clumps.  Spheres (Fig.
-#: 13b) only in words: bi-linear, clump zones 15-40 % thinner for R_n >= 0.5.
-T_S_D50 = {
-    "clumps": (12.0, 11.0, 10.0, 8.0, 6.0, 3.0, 1.0),
-    "spheres": (None,) * 7,
-}
+_TABLE = _read_table()
+PHI_PEAK_DEG = _TABLE["phi_peak_deg"]   #: Table 2: phi_w,max [deg]
+PHI_RES_DEG = _TABLE["phi_res_deg"]     #: Table 2: phi_w,res [deg]
+EPS_V_RES = _TABLE["eps_v_res"]         #: Table 2: residual eps_v (fraction, dilation > 0)
+A = _TABLE["A"]                         #: Table 3: A = omega d50/u
+B = _TABLE["B"]                         #: section 4.2.2: B = u/u_x (clumps only)
+C = _TABLE["C"]                         #: section 4.2.5: C = t' d50/m' (three R_n)
+T_S_D50 = _TABLE["t_s_d50"]             #: section 4.2.2: t_s/d50 (clumps only)
 
 #: Section 4.2.2: experimental maximum shear-zone thickness [d50] (their ref. [6]).
 T_S_D50_EXPERIMENT_MAX = 9.0

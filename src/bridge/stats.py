@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from dembc_common.files import atomic_write_text
+from dembc_common.files import atomic_write_text, read_json
 from dembc_common.validate import Range, check_int, check_number, check_schema
 
 SCHEMA = "dembc.interface_stats"
@@ -87,7 +87,8 @@ class StatsResults:
 
 @dataclass(frozen=True)
 class RunInfo:
-    """Cost of the run."""
+    """Cost of the run: wall-clock seconds, integration steps, member spheres and grains
+    (rigid bodies); ``extra`` keeps the other keys of the ``run`` section."""
     wall_clock_s: float
     steps: int
     spheres: int
@@ -150,12 +151,7 @@ class InterfaceStats:
         p = Path(path)
         if p.is_dir():
             p = p / "stats.json"
-        text = p.read_text(encoding="utf-8")       # FileNotFoundError is the user's error
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise StatsError(f"{p}: not valid JSON ({exc})") from None
-        return _parse(data, str(p), path=str(p))
+        return _parse(read_json(p, StatsError), str(p), path=str(p))   # FileNotFoundError: the user's
 
     def write(self, path: str | os.PathLike) -> None:
         """Write atomically (temp file in the same folder, then os.replace)."""

@@ -75,6 +75,16 @@ def eval_law(g, code, prm):
 
 
 @numba.njit(**JIT)
+def _keep_trial(p, tr, De, g0, sig, Dt, gam):
+    """Point ``p`` keeps the elastic trial state: stress ``tr``, tangent ``De``, gamma_p ``g0``."""
+    for i in range(7):
+        sig[p, i] = tr[i]
+        for j in range(7):
+            Dt[p, i, j] = De[i, j]
+    gam[p] = g0
+
+
+@numba.njit(**JIT)
 def return_map(eps, eps_n, sig_n, gam_n, kfac, De, Pi, G, K, code, prm, sig, Dt, gam, flag):
     """Implicit (radial) return mapping with the consistent tangent at all points.
 
@@ -114,11 +124,7 @@ def return_map(eps, eps_n, sig_n, gam_n, kfac, De, Pi, G, K, code, prm, sig, Dt,
         k *= kf
         F = tau - pp * sphi - k
         if code == 0 or F <= 1e-12 * (tau + abs(pp) + abs(k)):
-            for i in range(7):
-                sig[p, i] = tr[i]
-                for j in range(7):
-                    Dt[p, i, j] = De[i, j]
-            gam[p] = g0
+            _keep_trial(p, tr, De, g0, sig, Dt, gam)
             flag[p] = ELASTIC
             continue
         # local Newton on the plastic multiplier dl (= d gamma_p for the default coefficients)
@@ -165,11 +171,7 @@ def return_map(eps, eps_n, sig_n, gam_n, kfac, De, Pi, G, K, code, prm, sig, Dt,
             flag[p] = APEX
             continue
         if not ok:
-            for i in range(7):
-                sig[p, i] = tr[i]
-                for j in range(7):
-                    Dt[p, i, j] = De[i, j]
-            gam[p] = g0
+            _keep_trial(p, tr, De, g0, sig, Dt, gam)
             flag[p] = FAILED
             nfail += 1
             continue

@@ -156,17 +156,14 @@ class ClumpTemplate:
         return cls(arr[:, :3], arr[:, 3], str(data.get("name", path.stem)))
 
     def to_toml(self, path, units: str = "", comment: str = "") -> None:
-        """Write the template as TOML (full float precision; see :meth:`from_toml`)."""
-        lines = []
-        for ln in comment.splitlines():
-            lines.append(f"# {ln}")
-        lines.append(f"name = {_toml_str(self.name)}")
-        if units:
-            lines.append(f"units = {_toml_str(units)}")
-        for c, r in zip(self.centres, self.radii):
-            lines += ["", "[[sphere]]", f"x = {float(c[0])!r}", f"y = {float(c[1])!r}",
-                      f"z = {float(c[2])!r}", f"r = {float(r)!r}"]
-        Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+        """Write the template as TOML (full float precision, atomically, read back before it
+        lands; see :meth:`from_toml`)."""
+        from dembc_common.tomlio import write_toml
+
+        data = {"name": self.name, **({"units": units} if units else {}),
+                "sphere": [{"x": float(c[0]), "y": float(c[1]), "z": float(c[2]), "r": float(r)}
+                           for c, r in zip(self.centres, self.radii)]}
+        write_toml(path, data, comment)
 
     @classmethod
     def from_csv(cls, path, name: str | None = None) -> "ClumpTemplate":
@@ -194,10 +191,6 @@ class ClumpTemplate:
             w.writerow(["x", "y", "z", "r"])
             for c, r in zip(self.centres, self.radii):
                 w.writerow([repr(float(c[0])), repr(float(c[1])), repr(float(c[2])), repr(float(r))])
-
-
-def _toml_str(s: str) -> str:
-    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
 # --------------------------------------------------------------------------- mass properties

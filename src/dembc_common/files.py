@@ -115,10 +115,17 @@ def atomic_write_json(path, obj: Any, nonfinite: str = "null", indent: int = 2) 
     atomic_write_text(path, text)
 
 
-def read_json(path) -> Any:
-    """Load a JSON file (strict; ``null`` stays None)."""
+def read_json(path, error: type[Exception] | None = None) -> Any:
+    """Load a JSON file (strict; ``null`` stays None).  With ``error``, text that is not JSON
+    raises ``error("<path>: not valid JSON (<why>)")`` (one line) instead of a decode error."""
     with open(path, encoding="utf-8") as fh:
-        return json.load(fh)
+        text = fh.read()
+    if error is None:
+        return json.loads(text)
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise error(f"{path}: not valid JSON ({exc})") from None
 
 
 def sha256(path) -> str:

@@ -10,7 +10,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from dembc_common.files import atomic_write_text
+from dembc_common.files import atomic_write_text, read_json
 from dembc_common.validate import check_number, check_schema
 
 from .. import reference
@@ -166,13 +166,7 @@ class Laws:
 
     @classmethod
     def read(cls, path: str | os.PathLike) -> "Laws":
-        p = Path(path)
-        text = p.read_text(encoding="utf-8")
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise LawsError(f"{p}: not valid JSON ({exc})") from None
-        return _parse_laws(data, str(p))
+        return _parse_laws(read_json(path, LawsError), str(Path(path)))
 
     def write(self, path: str | os.PathLike) -> None:
         """Write ``laws.json`` atomically (temp file in the same folder, os.replace)."""
