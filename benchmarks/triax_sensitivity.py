@@ -15,19 +15,29 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import json
 import os
 import sys
 
 import numpy as np
 
 
+#: the paper's base contact modulus E_c [Pa] (section 3) and the two changes of Fig. 4
+E_C_BASE = 3e8
+E_C_FACTOR = 1 / 3
+MU_FACTOR = 0.8
+#: the issue's check: |ours / paper| within [1/RATIO_BAND, RATIO_BAND]
+RATIO_BAND = 1.5
+
+
 def variants(model: str) -> dict[str, list[str]]:
-    mu = 26.0 if model == "clumps" else 18.0
+    from dem.scenarios.grains import GRAIN_FRICTION_DEG
+
+    mu = GRAIN_FRICTION_DEG[model]
     # E_c/3 on the base specimen: consolidated with the base E_c (bit-identical friction
     # ladder), then E_c/3 for the final equilibration and the test (paired specimens)
-    return {"base": [], "E_c/3": ["--set", "E_c=1e8", "--set", "prep_E_c=3e8"],
-            "mu*0.8": ["--set", f"grain_friction_deg={0.8 * mu:g}"]}
+    return {"base": [], "E_c/3": ["--set", f"E_c={E_C_FACTOR * E_C_BASE:.0e}",
+                                  "--set", f"prep_E_c={E_C_BASE:.0e}"],
+            "mu*0.8": ["--set", f"grain_friction_deg={MU_FACTOR * mu:g}"]}
 
 
 def _rel(x, base) -> float:
@@ -53,6 +63,8 @@ def main(argv=None) -> int:
 
     from bridge.cli import main as dembc
     from bridge.reference import TRIAX_EPS1_PEAK_RANGE, TRIAX_SENSITIVITY
+    from bridge.triax import read_stats
+    from dembc_common.files import atomic_write_json
 
     seeds = [int(s) for s in a.seeds.split(",")]
     extra = [x for s in a.set for x in ("--set", s)]
@@ -69,8 +81,7 @@ def main(argv=None) -> int:
             if rc != 0:
                 return rc
             (sub,) = [d for d in os.listdir(out) if d.startswith("sc")]
-            with open(os.path.join(out, sub, "stats.json")) as f:
-                st = json.load(f)
+            st = read_stats(os.path.join(out, sub))
             res[name][seed] = {**st["results"], "e0": st["config"]["e0"],
                                "wall_clock_s": st["run"]["wall_clock_s"]}
 
@@ -92,9 +103,9 @@ def main(argv=None) -> int:
             rel = np.array([_rel(res[name][s][q], res["base"][s][q]) for s in seeds])
             m, sd = float(rel.mean()), float(rel.std(ddof=1)) if len(rel) > 1 else 0.0
             ratio = m / p
-            ok = bool(1 / 1.5 <= ratio <= 1.5)  # nan -> False
+            ok = bool(1 / RATIO_BAND <= ratio <= RATIO_BAND)  # nan -> False
             summary[f"{name}:{q}"] = {"ours": m, "sd": sd, "per_seed": rel.tolist(), "paper": p,
-                                      "ratio": ratio, "within_1.5": ok}
+                                      "ratio": ratio, f"within_{RATIO_BAND:g}": ok}
             lines.append(f"{name:8} {q:12} {100 * m:+8.1f} +- {100 * sd:4.1f} % {100 * p:+6.0f}% "
                          f"{ratio:6.2f}  {'ok' if ok else 'OUTSIDE'}")
     for name in res:
@@ -108,12 +119,9 @@ def main(argv=None) -> int:
                  f"{', '.join(f'{100 * x:.2f}' for x in pk)}); paper {100 * lo:g}-{100 * hi:g} %")
     text = "\n".join(lines)
     print(text)
-    os.makedirs(a.output, exist_ok=True)
-    tmp = os.path.join(a.output, "sensitivity.json.tmp")
-    with open(tmp, "w") as f:
-        json.dump({"model": a.model, "preset": a.preset, "seeds": seeds, "runs": res,
-                   "summary": summary, "command": " ".join(sys.argv)}, f, indent=1, default=str)
-    os.replace(tmp, os.path.join(a.output, "sensitivity.json"))
+    atomic_write_json(os.path.join(a.output, "sensitivity.json"),
+                      {"model": a.model, "preset": a.preset, "seeds": seeds, "runs": res,
+                       "summary": summary, "command": " ".join(sys.argv)}, indent=1)
     return 0
 
 

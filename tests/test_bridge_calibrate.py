@@ -45,14 +45,18 @@ def known_curve(n=401, emax=0.2, phi_max=42.0, eps_p=0.05, phi_res=33.0, eps_r=0
     e = np.linspace(0.0, emax, n)
     d = 0.01
     top = phi_max - c * d * d                       # value at eps_p +- d
-    phi = np.empty_like(e)
-    lo, mid, hi, tail = e < eps_p - d, np.abs(e - eps_p) <= d, (e > eps_p + d) & (e < eps_r), e >= eps_r
+    phi = np.full_like(e, np.nan)
+    # a partition of the rows (|e - eps_p| <= d left the row at eps_p - d = 0.04 out by
+    # rounding, and np.empty_like gave it whatever the memory held: a flaky E50)
+    lo, hi, tail = e < eps_p - d, (e > eps_p + d) & (e < eps_r), e >= eps_r
+    mid = ~lo & (e <= eps_p + d)
     # below the cap: a ramp from 20 deg to the cap value (slope-matched is not needed)
     phi[lo] = 20.0 + (top - 20.0) * (e[lo] / (eps_p - d))
     phi[mid] = phi_max - c * (e[mid] - eps_p) ** 2
     t = (e[hi] - (eps_p + d)) / (eps_r - (eps_p + d))
     phi[hi] = phi_res + (top - phi_res) * 0.5 * (1 + np.cos(np.pi * t))
     phi[tail] = phi_res
+    assert np.all(np.isfinite(phi))
     ev = -comp * e + (r_max + comp) * w * math.sqrt(math.pi) / 2 * (erf((e - eps_m) / w) + erf(eps_m / w))
     return T.TriaxHistory(eps1=e, eps_v=ev, sigma1=sigma1_of(phi, s3), sigma3=np.full(n, s3))
 

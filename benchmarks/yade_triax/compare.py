@@ -16,23 +16,30 @@ import sys
 import numpy as np
 
 from bridge import triax as T
+from dem.triax_measures import elastic_constants, mobilized_friction_deg, peak
+
+#: both codes are compared up to eps1 = 8 % (where ytriax.py stops); the cut keeps the row
+#: that reaches it (within CUT_SLACK)
+EPS1_END, CUT_SLACK = 0.08, 1e-4
+#: the curves are compared from 0.5 % (past the start-up stress waves) on a 0.1 % grid
+EPS1_FROM, GRID_STEP = 0.005, 1e-3
 
 
 def measures(h):
-    h = h[h[:, 0] <= 0.0801]
-    ph = T.mobilized_friction_deg(h[:, 2], h[:, 3])
-    pm, ep = T.peak(h[:, 0], ph, 1)
-    el = T.elastic_constants(h[:, 0], h[:, 1], h[:, 2], h[:, 3])
-    return pm, ep, el["E"], float(np.interp(0.08, h[:, 0], h[:, 1]))
+    h = h[h[:, 0] <= EPS1_END + CUT_SLACK]
+    ph = mobilized_friction_deg(h[:, 2], h[:, 3])
+    pm, ep = peak(h[:, 0], ph, 1)
+    el = elastic_constants(h[:, 0], h[:, 1], h[:, 2], h[:, 3])
+    return pm, ep, el["E"], float(np.interp(EPS1_END, h[:, 0], h[:, 1]))
 
 
-def curve_difference(hd, hy, lo=0.005, hi=0.08):
-    """dembc minus YADE on a common eps1 grid (1e-3 steps from lo to hi): mean and largest
+def curve_difference(hd, hy, lo=EPS1_FROM, hi=EPS1_END):
+    """dembc minus YADE on a common eps1 grid (GRID_STEP steps from lo to hi): mean and largest
     |difference| of phi [deg] and the largest |difference| of eps_v (a fraction)."""
-    g = np.arange(lo, hi + 1e-9, 1e-3)
+    g = np.arange(lo, hi + 0.01 * GRID_STEP, GRID_STEP)
 
     def on_grid(h):
-        return (np.interp(g, h[:, 0], T.mobilized_friction_deg(h[:, 2], h[:, 3])),
+        return (np.interp(g, h[:, 0], mobilized_friction_deg(h[:, 2], h[:, 3])),
                 np.interp(g, h[:, 0], h[:, 1]))
     (pd, vd), (py, vy) = on_grid(hd), on_grid(hy)
     return float(np.mean(pd - py)), float(np.max(np.abs(pd - py))), float(np.max(np.abs(vd - vy)))

@@ -31,8 +31,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bridge.triax import (EPS_ELASTIC, TriaxHistory, TriaxMeasures, TriaxRun, default_res_from,
-                          measure, mobilized_friction_deg)
+from bridge.triax import TriaxRun
+from dem.triax_measures import (EPS_ELASTIC, TriaxHistory, TriaxMeasures, default_res_from,
+                                measure, mobilized_friction_deg, moving_average)
 
 MODES = ("triaxial", "plane_strain")
 DILATANCY = ("cap", "rowe")
@@ -44,8 +45,20 @@ PHI_TX_MAX_DEG = math.degrees(math.asin(3.0 / (2.0 * math.sqrt(3.0) + 1.0)))
 PHIP_MAX_DEG = 89.5
 GAMMA_P_BOUNDS = (1e-4, 1.0)
 GAMMA_R_BOUNDS = (1e-3, 10.0)
-#: element-test step in axial strain
+#: element-test step in axial strain (400 steps to 20 %: the curve is converged to < 0.01 deg)
 MAX_STEP = 5e-4
+#: element test: Newton on the lateral stresses to |r| <= NEWTON_RTOL sigma_c, at most
+#: NEWTON_MAX_ITER passes (the predictor and 40 corrections); a failing step is halved up to
+#: MAX_SUBSTEPS pieces
+NEWTON_RTOL, NEWTON_MAX_ITER, MAX_SUBSTEPS = 1e-10, 41, 64
+#: rounding slack of the step count (eps1_max/max_step) and of the sub-step bookkeeping
+STEP_ROUNDING, SUBSTEP_ROUNDING = 1e-9, 1e-12
+#: a DEM phi_max within this of PHI_TX_MAX_DEG [deg] gets the "cannot exceed" hint
+TX_LIMIT_HINT_DEG = 0.5
+#: shear-strain step of the simple-shear check of the written material
+SIMPLE_SHEAR_DGAMMA = 2e-3
+#: last comment line of a written material file (what Material.to_toml writes first)
+MATERIAL_TOML_TITLE = "dembc Cosserat material (SI units; angles in degrees)"
 
 
 # ---------------------------------------------------------------------- the triaxial DP map
@@ -89,7 +102,7 @@ def element_test(material, sigma_c: float, eps1_max: float = 0.2, *, mode: str =
         raise ValueError(f"element test mode {mode!r}: valid {', '.join(MODES)}")
     if not (math.isfinite(sigma_c) and sigma_c > 0):
         raise ValueError(f"sigma_c = {sigma_c} must be > 0 [Pa]")
-    n = int(n_steps) if n_steps else max(1, math.ceil(eps1_max / max_step - 1e-9))
+    n = int(n_steps) if n_steps else max(1, math.ceil(eps1_max / max_step - STEP_ROUNDING))
     De = np.ascontiguousarray(material.De())
     Pi = np.ascontiguousarray(material.Pi())
     prm = np.ascontiguousarray(material.law_params())
@@ -106,7 +119,7 @@ def element_test(material, sigma_c: float, eps1_max: float = 0.2, *, mode: str =
     e1 = np.linspace(0.0, eps1_max, n + 1)
     out = np.zeros((n + 1, 7))          # eps1, eps_v, s1, s3, s2, eps3, gamma_p
     out[0] = [0.0, 0.0, sigma_c, sigma_c, sigma_c, 0.0, 0.0]
-    tol = 1e-10 * sigma_c
+    tol = NEWTON_RTOL * sigma_c
     ev, sv, gv = eps[0], sig[0], Dt[0]      # views
     Dc = De.copy()                          # tangent of the last committed step
 
@@ -118,7 +131,7 @@ def element_test(material, sigma_c: float, eps1_max: float = 0.2, *, mode: str =
         # lateral Newton on (e_xx, e_zz) [triaxial] or e_xx [plane strain]; the first pass is
         # the predictor with the last tangent (zero lateral stress increment)
         r0, r2 = D[0, 1] * de, D[2, 1] * de
-        for _ in range(41):
+        for _ in range(NEWTON_MAX_ITER):
             if tri:
                 a, b, c, d = D[0, 0], D[0, 2], D[2, 0], D[2, 2]
                 det = a * d - b * c
@@ -144,15 +157,15 @@ def element_test(material, sigma_c: float, eps1_max: float = 0.2, *, mode: str =
         de = -(e1[i] - e1[i - 1])
         # on failure the step is split (the state is committed sub-step by sub-step)
         done, nsub = 0.0, 1
-        while done < 1.0 - 1e-12:
+        while done < 1.0 - SUBSTEP_ROUNDING:
             part = min(1.0 / nsub, 1.0 - done)
             if step(part * de):
                 done += part
-            elif nsub < 64:
+            elif nsub < MAX_SUBSTEPS:
                 nsub *= 2
             else:
                 raise ElementTestError(f"the return mapping or the lateral-stress Newton failed "
-                                       f"at eps1 = {e1[i - 1] - done * de:.4g} (64 sub-steps)")
+                                       f"at eps1 = {e1[i - 1] - done * de:.4g} ({MAX_SUBSTEPS} sub-steps)")
         out[i, 0] = e1[i]
         out[i, 1] = ev[0] + ev[1] + ev[2]
         out[i, 2], out[i, 3], out[i, 4] = -sv[1], -sv[0], -sv[2]
@@ -188,6 +201,27 @@ def steady_angles(phi_deg: float, psi_deg: float = 0.0, *, mode: str = "triaxial
 EPS_PEAK_SCALE = 0.01
 #: width of the soft-max peak location [deg]
 PEAK_TEMPERATURE_DEG = 0.2
+#: residual [deg] of every point when the element test fails: far worse than any fit, and
+#: finite for least_squares
+FAILED_RESIDUAL_DEG = 30.0
+#: the starting points: sin phip at START_PEAK_FACTORS of the DEM's (inverted) value, kept
+#: START_INSIDE of the upper bound; per START_SHAPES (sin phi0/sin phip as a fraction of
+#: sin phir/sin phip, gamma_p factor, gamma_r factor); gamma_p0 = sqrt 3 max(eps1_peak,
+#: GAMMA_P_START_MIN), gamma_r0 = sqrt 3 max(softening span, GAMMA_R_SPAN_MIN)/GAMMA_R_START_DIV
+START_PEAK_FACTORS = (1.0, 0.97)
+START_SHAPES = ((0.5, 1.0, 1.0), (0.9, 0.5, 3.0))
+START_INSIDE = 0.999
+GAMMA_P_START_MIN, GAMMA_R_SPAN_MIN, GAMMA_R_START_DIV = 1e-3, 0.01, 1.5
+#: lower bounds: phip >= PHIP_MIN_DEG, sin phir/sin phip >= RATIO_R_MIN (start at least
+#: RATIO_R_START_MIN); starts are clipped BOUND_MARGIN inside the bounds
+PHIP_MIN_DEG, RATIO_R_MIN, RATIO_R_START_MIN, BOUND_MARGIN = 1.0, 0.02, 0.03, 1e-12
+#: least_squares options: relative finite-difference step and tolerances far below the
+#: angles' resolution (the residuals are smooth), at most 300 evaluations per start
+LSQ_OPTIONS = dict(method="trf", x_scale="jac", diff_step=1e-7, xtol=1e-10, ftol=1e-12, gtol=1e-12,
+                   max_nfev=300)
+#: dilatancy cap: at most CAP_ROUNDS refits, until the element psi is within PSI_TOL_DEG of the
+#: DEM's; the cap is searched in [0, PSI_CAP_MAX_DEG] to CAP_XTOL_DEG
+CAP_ROUNDS, PSI_TOL_DEG, PSI_CAP_MAX_DEG, CAP_XTOL_DEG = 3, 0.01, 89.9, 1e-6
 
 
 def _peak_location(eps1, phi_deg, window: int = 1,
@@ -195,8 +229,6 @@ def _peak_location(eps1, phi_deg, window: int = 1,
     """Soft-max location of the peak, ``sum eps1 w / sum w`` with ``w = exp((phi - phi_max)/T)``
     on the moving-averaged curve: varies smoothly with the curve (a fit residual; the reported
     eps1_peak is the argmax)."""
-    from bridge.triax import moving_average
-
     ph = moving_average(phi_deg, window)
     w = np.exp((ph - ph.max()) / temperature)
     return float(np.sum(np.asarray(eps1, float) * w) / np.sum(w))
@@ -293,7 +325,7 @@ def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
     N = len(eps1)
     emax = float(eps1[-1])
     inv = sin_dp_from_triaxial if mode == "triaxial" else (lambda x: np.asarray(x, float))
-    bad = np.full(N + 4, 30.0)
+    bad = np.full(N + 4, FAILED_RESIDUAL_DEG)
 
     def steady_res(mat):
         """The law's own residual angle in this element test [deg] (psi = 0 there)."""
@@ -322,19 +354,20 @@ def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
 
     # starting points from the DEM measures (inverse of the DP map where it is closed form)
     s_hi = math.sin(math.radians(PHIP_MAX_DEG))
-    sp0 = float(min(inv(math.sin(math.radians(dem.phi_max_deg))), 0.999 * s_hi))
+    sp0 = float(min(inv(math.sin(math.radians(dem.phi_max_deg))), START_INSIDE * s_hi))
     sr0 = float(min(inv(math.sin(math.radians(dem.phi_res_deg))), sp0))
-    gp0 = float(np.clip(math.sqrt(3.0) * max(dem.eps1_peak, 1e-3), *GAMMA_P_BOUNDS))
-    gr0 = float(np.clip(math.sqrt(3.0) * max(emax - dem.eps1_peak, 0.01) / 1.5, *GAMMA_R_BOUNDS))
-    lo = [math.sin(math.radians(1.0)), 0.0, 0.02, math.log(GAMMA_P_BOUNDS[0]),
+    gp0 = float(np.clip(math.sqrt(3.0) * max(dem.eps1_peak, GAMMA_P_START_MIN), *GAMMA_P_BOUNDS))
+    gr0 = float(np.clip(math.sqrt(3.0) * max(emax - dem.eps1_peak, GAMMA_R_SPAN_MIN) / GAMMA_R_START_DIV,
+                        *GAMMA_R_BOUNDS))
+    lo = [math.sin(math.radians(PHIP_MIN_DEG)), 0.0, RATIO_R_MIN, math.log(GAMMA_P_BOUNDS[0]),
           math.log(GAMMA_R_BOUNDS[0])]
     hi = [s_hi, 1.0, 1.0, math.log(GAMMA_P_BOUNDS[1]), math.log(GAMMA_R_BOUNDS[1])]
-    ar0 = max(sr0 / sp0, 0.03)
+    ar0 = max(sr0 / sp0, RATIO_R_START_MIN)
     starts = [np.array([f * sp0, a * ar0, ar0, math.log(g * gp0), math.log(k * gr0)])
-              for f in (1.0, 0.97) for a, g, k in ((0.5, 1.0, 1.0), (0.9, 0.5, 3.0))]
+              for f in START_PEAK_FACTORS for a, g, k in START_SHAPES]
 
     def clip(x):
-        return np.clip(x, np.array(lo) + 1e-12, np.array(hi) - 1e-12)
+        return np.clip(x, np.array(lo) + BOUND_MARGIN, np.array(hi) - BOUND_MARGIN)
 
     def solve(cap, xs, keep=2):
         """least_squares from the ``keep`` starts with the lowest initial cost (failing starts,
@@ -350,9 +383,7 @@ def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
                              "starting point (Rowe contraction or a negative plastic modulus)")
         best, nfev = None, 0
         for x0 in xs:
-            r = least_squares(resid, x0, args=(cap,), bounds=(lo, hi), method="trf",
-                              x_scale="jac", diff_step=1e-7, xtol=1e-10, ftol=1e-12, gtol=1e-12,
-                              max_nfev=300)
+            r = least_squares(resid, x0, args=(cap,), bounds=(lo, hi), **LSQ_OPTIONS)
             nfev += r.nfev
             if best is None or r.cost < best.cost:
                 best = r
@@ -362,7 +393,7 @@ def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
     cap = None
     if dilatancy == "cap":
         # lower psi_max until the element test's psi equals the DEM's (Rowe can only be lowered)
-        for _ in range(3):
+        for _ in range(CAP_ROUNDS):
             def f(c, x=best.x):
                 try:
                     on = run(_material(base, G, nu, x, c, e0))[1]
@@ -371,14 +402,14 @@ def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
                 return measure(on, window=window, res_from=res_from, eps_E=eps_E).psi_deg - dem.psi_deg
 
             d = f(cap)
-            if d <= 0.01 and (cap is None or d >= -0.01):
+            if d <= PSI_TOL_DEG and (cap is None or d >= -PSI_TOL_DEG):
                 break
             if dem.psi_deg <= 0 or f(0.0) >= 0:
                 cap = max(dem.psi_deg, 0.0)
-            elif f(89.9) <= 0:          # Rowe alone stays below the DEM's psi: no cap
+            elif f(PSI_CAP_MAX_DEG) <= 0:   # Rowe alone stays below the DEM's psi: no cap
                 cap = None
             else:
-                cap = brentq(f, 0.0, 89.9, xtol=1e-6)
+                cap = brentq(f, 0.0, PSI_CAP_MAX_DEG, xtol=CAP_XTOL_DEG)
             best, n2 = solve(cap, [best.x])
             nfev += n2
     mat = _material(base, G, nu, best.x, cap, e0)
@@ -423,46 +454,42 @@ class Calibration:
                                  ("phi_res", f.d_phi_res, f.dem.phi_res_deg)):
                 if abs(d) > self.tol_deg:
                     hint = ""
-                    if f.mode == "triaxial" and name == "phi_max" and dem > PHI_TX_MAX_DEG - 0.5:
+                    if (f.mode == "triaxial" and name == "phi_max"
+                            and dem > PHI_TX_MAX_DEG - TX_LIMIT_HINT_DEG):
                         hint = (f"; the Drucker-Prager cone cannot exceed {PHI_TX_MAX_DEG:.2f} deg in "
                                 "triaxial compression (try --element plane-strain)")
                     raise ValueError(f"{f.label}: the element test misses the DEM {name} = "
                                      f"{dem:.2f} deg by {d:+.2f} deg (> {self.tol_deg:g} deg){hint}")
 
     def toml_header(self) -> list[str]:
+        """The provenance of the material: element test, choices, and per run the DEM's and the
+        element test's angles (comment lines of the TOML, without the ``#``)."""
         f0 = self.fits[0]
-        lines = [f"# calibrated by dembc calibrate from DEM triaxial runs ({f0.mode} element "
+        lines = [f"calibrated by dembc calibrate from DEM triaxial runs ({f0.mode} element "
                  f"test, {f0.elastic} elastic constants, dilatancy {f0.dilatancy})",
-                 f"# {self.choice}"]
+                 self.choice]
         for f in self.fits:
-            lines.append(f"# {f.label}: sigma_c = {f.sigma_c:g} Pa, phi_max {f.dem.phi_max_deg:.2f} -> "
+            lines.append(f"{f.label}: sigma_c = {f.sigma_c:g} Pa, phi_max {f.dem.phi_max_deg:.2f} -> "
                          f"{f.fe.phi_max_deg:.2f} deg, phi_res {f.dem.phi_res_deg:.2f} -> "
                          f"{f.fe.phi_res_deg:.2f} deg, psi {f.dem.psi_deg:.2f} -> {f.fe.psi_deg:.2f} deg")
-        return lines
+        return lines + [MATERIAL_TOML_TITLE]
 
     def write(self, path) -> None:
-        """Write the material TOML atomically (``Material.to_toml`` plus a provenance header)."""
-        import os
-        import tempfile
-        from pathlib import Path
-
-        from bridge.stats import atomic_write_text
+        """Write the material TOML atomically: the provenance comment, then every field of the
+        material that is set (a None field, e.g. no psi cap, is left out); nothing is written
+        unless the file reads back (``Material.from_toml``) as the identical material."""
         from cosserat.material import Material
+        from dembc_common.files import atomic_output
+        from dembc_common.tomlio import dumps_toml
 
-        p = Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".toml", dir=p.parent)
-        os.close(fd)
-        try:
-            self.material.to_toml(tmp)
-            body = Path(tmp).read_text(encoding="utf-8")
-            if Material.from_toml(tmp) != self.material:      # never write what cannot be read
+        data = {k: v if isinstance(v, str) else float(v)
+                for k, v in dataclasses.asdict(self.material).items() if v is not None}
+        text = dumps_toml(data, comment="\n".join(self.toml_header()))
+        with atomic_output(path) as tmp:
+            with open(tmp, "w", encoding="utf-8", newline="") as fh:
+                fh.write(text)
+            if Material.from_toml(tmp) != self.material:
                 raise RuntimeError("material TOML does not read back identically")
-        finally:
-            for q in (tmp, tmp + ".tmp"):
-                if os.path.exists(q):
-                    os.unlink(q)
-        atomic_write_text(p, "\n".join(self.toml_header()) + "\n" + body)
 
 
 def simple_shear_check(material, sigma_n: float, gamma_max: float = 1.0) -> dict:
@@ -472,7 +499,7 @@ def simple_shear_check(material, sigma_n: float, gamma_max: float = 1.0) -> dict
 
     try:
         with np.errstate(all="ignore"):
-            out = simple_shear_point(material, sigma_n, gamma_max, dgamma=2e-3)
+            out = simple_shear_point(material, sigma_n, gamma_max, dgamma=SIMPLE_SHEAR_DGAMMA)
         phi = np.degrees(np.arctan(out["tau"] / sigma_n))
         if not np.all(np.isfinite(phi)):
             raise RuntimeError("non-finite stress")

@@ -4,11 +4,13 @@
   dembc calibrate runs/triax/sc50k runs/triax/sc200k runs/triax/sc500k --sigma-ref 1e5 -o sand.toml
   dembc layer --rn 1.0 --bc fixed --material sand.toml -o fe/
 
-Each run folder holds stats.json (schema dembc.triax_stats) and its history.csv (eps1, eps_v,
+Each run folder (read only, bridge.triax.read_run) holds stats.json (schema
+dembc.triax_stats) and its history.csv (eps1, eps_v,
 sigma1, sigma3; compression positive, eps_v dilation positive, SI).  Per run: G and nu from
-the first 0.1 % of eps1; the friction law (phi0, phip, phir = phicv, gamma_p, gamma_r) by least
-squares so that a homogeneous element test of the material reproduces the DEM friction curve,
-its peak, peak strain and residual; Rowe dilatancy, capped at the DEM's psi (--dilatancy cap).
+the curve up to half its peak deviator (E50, nu50; --eps-elastic fixes the range); the
+friction law (phi0, phip, phir = phicv, gamma_p, gamma_r) by least squares so that a
+homogeneous element test of the material reproduces the DEM friction curve, its peak, peak
+strain and residual; Rowe dilatancy, capped at the DEM's psi (--dilatancy cap).
 The written material is interpolated to --sigma-ref (ln sigma_c) or taken from the nearest run.
 
 --element plane-strain (default) takes the DEM's angles as Mohr-Coulomb angles and fits them
@@ -28,6 +30,11 @@ import sys
 from pathlib import Path
 
 HELP = "fit the Cosserat material (G, nu, friction law, dilatancy) to DEM triax runs -> material TOML"
+#: largest --eps-elastic: 5 % of axial strain is past any elastic range (E50 is reached at
+#: 0.2-1.6 %); a larger value is a percentage typed for a fraction
+EPS_ELASTIC_MAX = 0.05
+#: simple-shear friction this far [deg] above the DEM's triaxial phi_max gets a note
+SIMPLE_SHEAR_NOTE_DEG = 5.0
 
 
 def add_arguments(parser) -> None:
@@ -73,9 +80,9 @@ def run(args) -> int:
     if not (math.isfinite(args.sigma_ref) and args.sigma_ref > 0):
         raise ValueError(f"--sigma-ref {args.sigma_ref:g}: must be a positive stress in Pa")
     if args.eps_elastic is not None and not (math.isfinite(args.eps_elastic)
-                                             and 0 < args.eps_elastic <= 0.05):
-        raise ValueError(f"--eps-elastic {args.eps_elastic:g}: must lie in (0, 0.05] (a strain, "
-                         "not percent)")
+                                             and 0 < args.eps_elastic <= EPS_ELASTIC_MAX):
+        raise ValueError(f"--eps-elastic {args.eps_elastic:g}: must lie in (0, {EPS_ELASTIC_MAX:g}] "
+                         "(a strain, not percent)")
     if args.res_from is not None and not (math.isfinite(args.res_from) and 0 < args.res_from < 1):
         raise ValueError(f"--res-from {args.res_from:g}: must lie in (0, 1) (a strain, not percent)")
     if args.smooth < 1 or args.smooth % 2 == 0:
@@ -101,7 +108,7 @@ def run(args) -> int:
     print(format_calibration(cal))
     ss = cal.simple_shear["phi_w_peak_deg"]
     phi_dem = max(f.dem.phi_max_deg for f in cal.fits if f.label in cal.used)
-    if ss is not None and ss > phi_dem + 5.0:
+    if ss is not None and ss > phi_dem + SIMPLE_SHEAR_NOTE_DEG:
         print(f"dembc calibrate: note: in simple shear this material mobilizes phi_w = {ss:.1f} deg "
               f"against the DEM's triaxial phi_max = {phi_dem:.1f} deg: the Drucker-Prager cone fitted "
               "in triaxial compression overestimates plane-strain friction (see --element "

@@ -2,11 +2,14 @@
 
     dembc triax --model spheres --sigma-c 50e3,200e3,500e3 --preset quick -o runs/triax
 
-One folder per confining pressure (``sc<kPa>k``): history.csv (eps1, eps_v, sigma1,
-sigma3, ...; compression positive, eps_v dilation positive) and stats.json with E, nu,
-phi_max, eps1 at the peak, psi and phi_res (bridge.triax); finished pressures are skipped
-(their results re-measured from history.csv when stats.json holds older measures).
-A figure of sigma1 and eps_v against eps1 (like the paper's Fig. 3) goes to triax.png.
+One folder per confining pressure (``sc<kPa>k``), written by the DEM scenario
+(dem.scenarios.triaxial.run_triaxial): history.csv (eps1, eps_v, sigma1, sigma3, ...;
+compression positive, eps_v dilation positive) and stats.json with E, nu, phi_max, eps1 at
+the peak, psi and phi_res (dem.triax_measures).  Finished pressures are skipped and only read
+(bridge.triax.read_stats: a folder from before the scenario measured its own runs, or with
+results of older measures, is measured in memory; the folder is never rewritten).  A
+figure of sigma1 and eps_v against eps1 (like the paper's Fig. 3) goes to triax.png in the
+output folder.
 """
 from __future__ import annotations
 
@@ -26,54 +29,17 @@ def add_arguments(p):
     p.add_argument("--quiet", action="store_true")
 
 
+#: resolution of the figure triax.png [dots per inch]
+FIGURE_DPI = 110
+
+
 def folder_for(root, sigma_c) -> str:
+    """The run folder of one confining pressure: ``sc<sigma_c in kPa>k``."""
     return os.path.join(root, f"sc{sigma_c / 1e3:g}k")
 
 
-#: version of the measures in stats.json results; 2: E and nu are E50 secants (was 0.1 %)
-MEASURES_VERSION = 2
-
-
-def measures(folder, sigma_c) -> dict:
-    """The results block from the folder's history.csv (bridge.triax measures)."""
-    from bridge import triax
-
-    hist = triax.read_history(os.path.join(folder, "history.csv"), sigma_c=sigma_c)
-    eps_max = float(hist.eps1[-1])
-    m = triax.measure(hist, res_from=triax.default_res_from(eps_max))
-    res = m.results()
-    res["eps_v_max"] = float(max(hist.eps_v))
-    res["measures_version"] = MEASURES_VERSION
-    return res
-
-
-def finish(folder) -> dict:
-    """Measures of a finished simulation (stats.json.partial + history.csv) -> stats.json."""
-    from dem.io import atomic_write_json, read_json
-
-    partial = read_json(os.path.join(folder, "stats.json.partial"))
-    partial["results"] = measures(folder, partial["config"]["sigma_c"])
-    atomic_write_json(os.path.join(folder, "stats.json"), partial)
-    os.remove(os.path.join(folder, "stats.json.partial"))
-    return partial
-
-
-def remeasure(folder, log=print) -> dict:
-    """A finished run's stats.json, its results recomputed from history.csv (and rewritten)
-    when they come from older measures."""
-    from dem.io import atomic_write_json, read_json
-
-    st = read_json(os.path.join(folder, "stats.json"))
-    if st["results"].get("measures_version") != MEASURES_VERSION:
-        old = st["results"]
-        st["results"] = measures(folder, st["config"]["sigma_c"])
-        st.setdefault("previous_results", old)
-        atomic_write_json(os.path.join(folder, "stats.json"), st)
-        log(f"{folder}: results re-measured (measures version {MEASURES_VERSION}: E50)")
-    return st
-
-
 def run(args) -> int:
+    from bridge import triax
     from dem.scenarios.triaxial import make_config, run_triaxial
 
     from ._options import float_list, overrides
@@ -87,14 +53,12 @@ def run(args) -> int:
     rows = []
     for cfg in cfgs:
         folder = folder_for(args.output, cfg.sigma_c)
-        if os.path.exists(os.path.join(folder, "stats.json")):
-            st = remeasure(folder, log)
+        if triax.is_finished(folder):
+            st = triax.read_stats(folder, log=log)      # read only: the folder is the scenario's
             log(f"{folder}: finished, skipped")
         else:
-            if not os.path.exists(os.path.join(folder, "stats.json.partial")):
-                log(f"{folder}: triaxial test, {cfg.model}, sigma_c = {cfg.sigma_c / 1e3:g} kPa")
-                run_triaxial(cfg, folder, log=log, progress=not args.quiet)
-            st = finish(folder)
+            log(f"{folder}: triaxial test, {cfg.model}, sigma_c = {cfg.sigma_c / 1e3:g} kPa")
+            st = run_triaxial(cfg, folder, log=log, progress=not args.quiet)
         rows.append((folder, st))
     print(table(rows))
     try:
@@ -133,6 +97,7 @@ def figure(rows, path):
     import matplotlib.pyplot as plt
 
     from bridge import triax
+    from dembc_common.files import atomic_output
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
     for folder, st in rows:
@@ -144,7 +109,6 @@ def figure(rows, path):
     a2.set(xlabel="axial strain eps1 [%]", ylabel="volumetric strain eps_v [%] (dilation +)")
     a1.legend()
     fig.tight_layout()
-    tmp = path + ".tmp.png"
-    fig.savefig(tmp, dpi=110)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=FIGURE_DPI)
     plt.close(fig)
-    os.replace(tmp, path)

@@ -7,8 +7,9 @@ number I = eps_rate d50 sqrt(rho/sigma_c)) while the right and back walls hold s
 by servo; the bottom, left and front walls are fixed.  Compression positive for stresses
 and axial strain; eps_v positive for dilation (the specimen grew).
 
-Writes history.csv (eps1, eps_v, sigma1, sigma3, e, ...) and a basic stats.json; the
-derived E, nu, phi_max, psi and phi_res are added by ``dembc triax`` (bridge.triax).
+Writes config.json, history.csv (eps1, eps_v, sigma1, sigma3, e, ...) and, once the curve
+is measured (dem.triax_measures: E50, nu50, phi_max, eps1 at the peak, psi, phi_res), the
+complete stats.json (schema ``dembc.triax_stats``, read by bridge.triax).
 """
 from __future__ import annotations
 
@@ -17,87 +18,92 @@ import math
 import os
 import time
 from dataclasses import dataclass
+from typing import Mapping
 
 import numpy as np
+
+from dembc_common.files import atomic_write_json, read_json
+from dembc_common.validate import ConfigError, param, validate_fields
 
 from .. import measure
 from ..materials import Material
 from ..packing import mean_grain_volume, random_spheres, sample_diameters
 from ..system import System, random_quaternions
+from ..triax_measures import (HISTORY_FILE, STATS_FILE, TriaxHistory, stats_record, stats_results,
+                              write_stats)
 from ..walls import Plane
+from .grains import GrainConfig, clump_template, e0_band_note
+from .shear_prep import CLOUD_SCALE, CLOUD_SOLID_FRACTION, SHAPE_POINTS
 
 HISTORY_COLUMNS = ["step", "time", "eps1", "eps_v", "sigma1", "sigma3", "sigma_x", "sigma_y", "e",
                    "coordination", "kinetic_energy"]
+#: the record of a simulated run whose curve is not measured yet (a measurement that failed,
+#: or a folder from before the scenario measured its own runs)
+PARTIAL_FILE = STATS_FILE + ".partial"
+E0_MEASURES = ("box", "core")   #: the whole cube, or its core 1 d50 off every wall
+#: smallest cube side in d_max (the tiny preset's 30 mm cube): below it the loose layer next
+#: to the walls is most of the specimen
+MIN_SIZE_D_MAX = 4.0
+WALL_FRICTION_DEG = 0.0          #: smooth rigid walls (paper section 3)
+
+# preparation: the shear box's recipe (docs/shear_box.md "Preparation"); the loose cloud's
+# constants (CLOUD_SCALE, CLOUD_SOLID_FRACTION, SHAPE_POINTS) are shear_prep's
+#: servo speed limit while compacting: PREP_VMAX_SIDE of the cube side per PREP_VMAX_STEPS
+#: steps, and at least PREP_VMAX_MIN [m/s]
+PREP_VMAX_SIDE, PREP_VMAX_STEPS, PREP_VMAX_MIN = 0.05, 2e4, 0.05
+#: a compaction level also ends when the stresses are within PREP_STRESS_TOL of sigma_c and
+#: e fell by less than STALL_DE over the last STALL_BLOCKS blocks (as the shear box)
+PREP_STRESS_TOL, STALL_BLOCKS, STALL_DE = 0.02, 4, 1e-3
+#: final equilibrium at the test friction: stresses within 1 % of sigma_c and the unbalanced
+#: force ratio below 0.05 (docs/shear_box.md)
+EQ_STRESS_TOL, EQ_UNBALANCED = 0.01, 0.05
+
+# compression
+#: lateral servo speed limit in top-wall speeds: dilation may move them out faster than the
+#: top comes down; LATERAL_VMAX_MIN [m/s] keeps a limit at a vanishing strain rate
+LATERAL_VMAX_FACTOR, LATERAL_VMAX_MIN = 3.0, 1e-6
+#: lowest lateral servo gain while compressing: a proportional servo lags a moving wall by
+#: dF/F* = v K_w dt/(g F*), so the lateral walls need a higher gain than the compaction's
+LATERAL_GAIN_MIN = 0.6
+#: history rows every FINE_DEPS of eps1 up to FINE_UNTIL: the start of the curve (the stress
+#: wave's round trips, ~0.07 % in the quick cube) needs rows for the elastic range
+FINE_DEPS, FINE_UNTIL = 1e-4, 2e-3
+EPS1_END_TOL = 1e-12             #: rounding of eps1 at the row that reaches eps1_max
+STRESS_FLOOR = 1e-30             #: [Pa] keeps the progress bar's phi finite at zero stress
 
 
 @dataclass(frozen=True)
-class TriaxialConfig:
-    """One triaxial test (SI; the paper's grains are 10x the sand: d50 = 5 mm)."""
+class TriaxialConfig(GrainConfig):
+    """One triaxial test (SI; the paper's grains are 10x the sand: d50 = 5 mm).
 
-    model: str = "spheres"
-    sigma_c: float = 2e5
-    d50: float = 5e-3
-    d_min: float = 2.5e-3
-    d_max: float = 7.5e-3
-    size: float = 0.05  #: cube side
-    e0: float = 0.53
-    e0_tol: float = 0.01
-    e0_measure: str = "box"  #: which e the preparation targets: "box" (whole cube) or "core" (1 d50 off the walls)
-    eps1_max: float = 0.15
-    inertial_number: float = 1e-3
-    damping: float = 0.08
-    prep_damping: float = 0.3
-    grain_friction_deg: float = -1.0  #: -1: 26 (clumps) / 18 (spheres)
-    E_c: float = 300e6
-    prep_E_c: float = 0.0  #: E_c during consolidation (0: E_c); paired sensitivity specimens
-    nu_c: float = 0.3
-    density: float = 2600.0
-    beta: float = 0.7
-    eta: float = 0.4
-    prep_friction_deg: tuple = ()
-    prep_growth: int = 10
-    prep_steps: int = 1000
-    prep_max_blocks: int = 60
-    servo_gain: float = 0.2
-    dt_safety: float = 0.6
-    history_deps: float = 1e-3
-    template: str = "paper"
-    seed: int = 1
-    threads: int = 0
+    The grain, contact and preparation fields are :class:`GrainConfig`'s; those whose
+    triaxial default differs are redeclared here, then the fields of the test itself.
+    """
+
+    d50: float = param(5e-3, gt=0, le=0.1, unit="m")  #: 10x the sand's, as in the paper
+    d_min: float = param(2.5e-3, gt=0, le=0.1, unit="m")
+    d_max: float = param(7.5e-3, gt=0, le=0.1, unit="m")
+    e0: float = param(0.53, gt=0, le=3.0, unit="void ratio")
+    prep_growth: int = param(10, ge=1)
+    dt_safety: float = param(0.6, gt=0, le=1.0)
+    sigma_c: float = param(2e5, gt=0, unit="Pa")  #: confining pressure
+    size: float = param(0.05, gt=0, unit="m")  #: cube side
+    #: which e the preparation targets: "box" (whole cube) or "core" (1 d50 off the walls)
+    e0_measure: str = param("box", choices=E0_MEASURES)
+    eps1_max: float = param(0.15, gt=0, lt=0.5, unit="a fraction, not percent")
+    #: E_c during consolidation (0: E_c); paired sensitivity specimens
+    prep_E_c: float = param(0.0, ge=0, unit="Pa, 0: the test E_c")
+    history_deps: float = param(1e-3, gt=0, unit="axial strain")  #: eps1 between history rows
 
     def __post_init__(self):
-        if self.model not in ("clumps", "spheres"):
-            raise ValueError(f"model {self.model!r} must be 'clumps' or 'spheres'")
-        for name in ("sigma_c", "d50", "d_min", "d_max", "size", "eps1_max", "inertial_number", "E_c",
-                     "density"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} = {v} must be > 0")
-        if not (math.isfinite(self.prep_E_c) and self.prep_E_c >= 0):
-            raise ValueError(f"prep_E_c = {self.prep_E_c} must be >= 0 Pa (0: the test E_c)")
-        if self.e0_measure not in ("box", "core"):
-            raise ValueError(f"e0_measure = {self.e0_measure!r} must be 'box' (the whole cube) or "
-                             "'core' (the cube 1 d50 off its walls)")
-        if self.d_min > self.d_max:
-            raise ValueError(f"d_min = {self.d_min} m must not exceed d_max = {self.d_max} m")
-        if self.size < 4 * self.d_max:
-            raise ValueError(f"cube side {self.size} m is smaller than 4 d_max = {4 * self.d_max} m")
-        from .shear_box import E_MIN
-
-        if not (math.isfinite(self.e0) and self.e0 >= E_MIN[self.model]):
-            raise ValueError(f"e0 = {self.e0} is below what the grading can reach for {self.model} "
-                             f"(densest random packing e ~ {E_MIN[self.model]}); use e0 >= {E_MIN[self.model]}")
-        if not self.eps1_max < 0.5:
-            raise ValueError(f"eps1_max = {self.eps1_max} must be < 0.5 (a fraction, not percent)")
-
-    @property
-    def grain_friction(self) -> float:
-        if self.grain_friction_deg >= 0:
-            return self.grain_friction_deg
-        return 26.0 if self.model == "clumps" else 18.0
+        super().__post_init__()
+        if self.size < MIN_SIZE_D_MAX * self.d_max:
+            raise ConfigError(f"cube side {self.size} m is smaller than {MIN_SIZE_D_MAX:g} d_max = "
+                              f"{MIN_SIZE_D_MAX * self.d_max} m")
 
     @property
     def strain_rate(self) -> float:
+        """Engineering axial strain rate [1/s] of the inertial number I."""
         return self.inertial_number * math.sqrt(self.sigma_c / self.density) / self.d50
 
     def to_dict(self) -> dict:
@@ -106,16 +112,9 @@ class TriaxialConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "TriaxialConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(f"unknown triaxial parameter(s): {', '.join(unknown)} "
-                             f"(valid: {', '.join(sorted(names))})")
-        kw = dict(d)
-        if "prep_friction_deg" in kw:
-            kw["prep_friction_deg"] = tuple(float(a) for a in kw["prep_friction_deg"])
-        return cls(**kw)
+    def from_dict(cls, d: Mapping) -> "TriaxialConfig":
+        """Build from user values, each checked against the field's schema first."""
+        return cls(**validate_fields(cls, d, what="triaxial parameter"))
 
 
 PRESETS = {
@@ -127,14 +126,20 @@ PRESETS = {
 
 
 def make_config(preset="quick", model=None, sigma_c=None, overrides=None) -> TriaxialConfig:
+    """The preset, then the overrides (TOML file, --set), then the explicit ``model`` and
+    ``sigma_c``; an explicit value that contradicts the overrides is refused (ConfigError)."""
     if preset not in PRESETS:
-        raise ValueError(f"unknown preset {preset!r} (valid: {', '.join(PRESETS)})")
-    d = dict(PRESETS[preset])
-    d.update(overrides or {})
-    if model is not None:
-        d["model"] = model
-    if sigma_c is not None:
-        d["sigma_c"] = sigma_c
+        raise ConfigError(f"unknown preset {preset!r} (valid: {', '.join(PRESETS)})")
+    ov = dict(overrides or {})
+    d = {**PRESETS[preset], **ov}
+    for key, value in (("model", model), ("sigma_c", sigma_c)):
+        if value is None:
+            continue
+        if key in ov and ov[key] != value:
+            raise ConfigError(f"{key} given twice: {value!r} (the {key} argument, --"
+                              f"{key.replace('_', '-')}) and {ov[key]!r} (the overrides, --config "
+                              "or --set); give it once")
+        d[key] = value
     return TriaxialConfig.from_dict(d)
 
 
@@ -152,25 +157,25 @@ class Triaxial:
         E_prep = cfg.prep_E_c or cfg.E_c
         self.grain = s.add_material(Material("grain", E_prep, cfg.nu_c, cfg.grain_friction, cfg.density,
                                              beta=cfg.beta, eta=cfg.eta))
-        self.wall_mat = s.add_material(Material("wall", E_prep, cfg.nu_c, 0.0, cfg.density))
+        self.wall_mat = s.add_material(Material("wall", E_prep, cfg.nu_c, WALL_FRICTION_DEG, cfg.density))
         L = cfg.size
         V = L ** 3
         n = int(round(V / ((1 + cfg.e0) * mean_grain_volume(cfg.d_min, cfg.d_max))))
         d = sample_diameters(n, cfg.d_min, cfg.d_max, rng)
         self.grain_volume = float(np.sum(np.pi / 6 * d ** 3))
+        f0 = CLOUD_SCALE[cfg.model]
         if cfg.model == "spheres":
-            dc, f0 = d, 0.8
+            dc = d
         else:
             from ..clumps import principal_template, shape_metrics
-            from .shear_box import _template
 
-            self.template = _template(cfg)
+            self.template = clump_template(cfg.template)
             unit, _ = principal_template(self.template, 1.0)
-            dc, f0 = d * shape_metrics(unit, n_points=2**16).d_circ, 0.62
+            dc = d * shape_metrics(unit, n_points=SHAPE_POINTS).d_circ
         self.f0 = f0
         # a loose cloud in an enlarged cube; the walls start at its faces
         circ = float(np.sum(np.pi / 6 * (f0 * dc) ** 3))
-        Lc = max(L, (circ / 0.28) ** (1 / 3))
+        Lc = max(L, (circ / CLOUD_SOLID_FRACTION) ** (1 / 3))
         x = random_spheres(0.5 * f0 * dc, (0, 0, 0), (Lc, Lc, Lc), seed=cfg.seed)
         if cfg.model == "spheres":
             s.add_spheres(x, 0.5 * f0 * d, self.grain)
@@ -236,11 +241,11 @@ class Triaxial:
     def consolidate(self, log=print):
         """Isotropic growth compaction to sigma_c, friction lowered until e <= e0 + tol."""
         cfg, s = self.cfg, self.s
-        s._ensure_ready()
+        s.finalize()
         servos = ("top", "right", "back")
-        vprep = max(0.05 * cfg.size / (s.dt * 2e4), 0.05)
+        vprep = max(PREP_VMAX_SIDE * cfg.size / (s.dt * PREP_VMAX_STEPS), PREP_VMAX_MIN)
         self.servo(servos, cfg.sigma_c, vprep)
-        levels = list(cfg.prep_friction_deg) or ([3.0, 0.0] if cfg.model == "spheres" else [10.0, 5.0, 2.0, 0.0])
+        levels = cfg.prep_friction_levels
         s.set_material(self.grain, friction_deg=levels[0], rolling=False)
         f = (1.0 / self.f0) ** (1.0 / cfg.prep_growth)
         for _ in range(cfg.prep_growth):
@@ -257,10 +262,12 @@ class Triaxial:
                 e = self.void_ratio() if cfg.e0_measure == "box" else self.core_void_ratio()
                 es.append(e)
                 sig = np.array(self.stresses())
-                ok = np.all(np.abs(sig / cfg.sigma_c - 1) < 0.02)
+                ok = np.all(np.abs(sig / cfg.sigma_c - 1) < PREP_STRESS_TOL)
                 # stop at the first block inside the band: waiting for the stresses as well
                 # let the E_c/3 specimen compact on to 0.519 (target 0.53 +- 0.01)
-                if e <= cfg.e0 + cfg.e0_tol or (ok and len(es) >= 4 and es[-4] - e < 1e-3):
+                stalled = (ok and len(es) >= STALL_BLOCKS
+                           and es[-STALL_BLOCKS] - e < STALL_DE)
+                if e <= cfg.e0 + cfg.e0_tol or stalled:
                     break
             trace.append({"friction_deg": mu, "e": e, "blocks": k + 1})
             log(f"  consolidation at friction {mu:4.1f} deg: e = {e:.4f}"
@@ -280,13 +287,12 @@ class Triaxial:
             s.run(cfg.prep_steps)
             self.update_servo_targets(servos, cfg.sigma_c)
             sig = np.array(self.stresses())
-            if np.all(np.abs(sig / cfg.sigma_c - 1) < 0.01) and s.unbalanced_force() < 0.05:
+            if (np.all(np.abs(sig / cfg.sigma_c - 1) < EQ_STRESS_TOL)
+                    and s.unbalanced_force() < EQ_UNBALANCED):
                 break
         self.e0 = self.void_ratio()
         self.e0_core = self.core_void_ratio()
         self.trace = trace
-        from .shear_box import e0_band_note
-
         e_t = self.e0 if cfg.e0_measure == "box" else self.e0_core
         log(f"  specimen: {self.n} grains, e0 = {self.e0:.4f}, core (1 d50 off the walls) "
             f"{self.e0_core:.4f}; target {cfg.e0} ({cfg.e0_measure})"
@@ -302,8 +308,8 @@ class Triaxial:
         s.set_wall_velocity(self.w["top"], (0, 0, -v))
         # lateral walls may have to move out faster than the top comes down (dilation)
         # (a proportional servo lags a moving wall by dF/F* = v K_w dt/(g F*): a higher gain)
-        self.servo(("right", "back"), cfg.sigma_c, vmax=max(3.0 * v, 1e-6),
-                   gain=max(cfg.servo_gain, 0.6))
+        self.servo(("right", "back"), cfg.sigma_c, vmax=max(LATERAL_VMAX_FACTOR * v, LATERAL_VMAX_MIN),
+                   gain=max(cfg.servo_gain, LATERAL_GAIN_MIN))
         step0, t0 = s.step, s.time
         s.mean_wall_forces(reset=True)
         while True:
@@ -318,54 +324,90 @@ class Triaxial:
             history.append(row)
             if progress:
                 progress(eps1, row)
-            if eps1 >= cfg.eps1_max - 1e-12:
+            if eps1 >= cfg.eps1_max - EPS1_END_TOL:
                 break
-            deps = 1e-4 if eps1 < 2e-3 else cfg.history_deps  # fine rows at the start of the curve
+            deps = FINE_DEPS if eps1 < FINE_UNTIL else cfg.history_deps
             steps = max(1, int(round(deps * H0 / (v * s.dt))))
             n = min(steps, max(1, int(math.ceil((cfg.eps1_max - eps1) * H0 / (v * s.dt)))))
             s.run(n)
             self.update_servo_targets(("right", "back"), cfg.sigma_c)
 
 
+def _progress_bar(cfg: TriaxialConfig, enabled: bool):
+    """``(progress(eps1, row), close())`` of a tqdm bar in per cent of eps1 (no-ops if disabled)."""
+    if not enabled:
+        return None, lambda: None
+    from tqdm import tqdm
+
+    def pct(eps1):
+        return round(eps1 * 1e4) / 100       # per cent, two decimals
+
+    bar = tqdm(total=pct(cfg.eps1_max), unit="%", desc="eps1")
+
+    def prog(eps1, row):
+        bar.n = pct(eps1)
+        phi = _row_friction_deg(row["sigma1"], row["sigma3"])
+        bar.set_postfix_str(f"phi {phi:.1f} deg eps_v {row['eps_v'] * 100:.2f} %", refresh=True)
+
+    return prog, bar.close
+
+
+def _row_friction_deg(sigma1: float, sigma3: float) -> float:
+    """asin((sigma1 - sigma3)/(sigma1 + sigma3)) [deg] of one row, clipped (for the log)."""
+    s = (sigma1 - sigma3) / max(sigma1 + sigma3, STRESS_FLOOR)
+    return math.degrees(math.asin(max(-1.0, min(1.0, s))))
+
+
 def run_triaxial(cfg: TriaxialConfig, folder, log=print, progress=True) -> dict:
-    """Consolidate and compress one specimen; writes history.csv and a basic stats.json.
-    A folder with stats.json is skipped (returns its stats)."""
-    from ..io import History, atomic_write_json, read_json, resolved_config
+    """Consolidate and compress one specimen, measure the curve; returns the stats.
+
+    Writes config.json, history.csv and stats.json (complete: config, results, run, files).
+    A folder with stats.json is skipped (returns its stats); one holding the partial record
+    of a simulated run (stats.json.partial) is measured, not simulated again.
+    """
+    from ..io import History, resolved_config
 
     folder = os.fspath(folder)
-    stats_path = os.path.join(folder, "stats.json")
+    stats_path = os.path.join(folder, STATS_FILE)
     if os.path.exists(stats_path):
         return read_json(stats_path)
+    partial = os.path.join(folder, PARTIAL_FILE)
+    if os.path.exists(partial):
+        return _measure_and_write(folder, read_json(partial))
     os.makedirs(folder, exist_ok=True)
     atomic_write_json(os.path.join(folder, "config.json"), resolved_config(cfg, config=cfg.to_dict()))
     t0 = time.time()
     tx = Triaxial(cfg)
     tx.consolidate(log)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=round(cfg.eps1_max * 1e4) / 100, unit="%", desc="eps1")
-
-    def prog(eps1, row):
-        if bar is not None:
-            bar.n = round(eps1 * 1e4) / 100
-            phi = math.degrees(math.asin(max(-1.0, min(1.0, (row["sigma1"] - row["sigma3"])
-                                                   / max(row["sigma1"] + row["sigma3"], 1e-30)))))
-            bar.set_postfix_str(f"phi {phi:.1f} deg eps_v {row['eps_v'] * 100:.2f} %", refresh=True)
-
-    with History(os.path.join(folder, "history.csv"), HISTORY_COLUMNS) as h:
+    prog, close = _progress_bar(cfg, progress)
+    with History(os.path.join(folder, HISTORY_FILE), HISTORY_COLUMNS) as h:
         tx.compress(h, log, prog)
-    if bar is not None:
-        bar.close()
-    stats = {"schema": "dembc.triax_stats", "schema_version": 1,
-             "config": {"model": cfg.model, "sigma_c": cfg.sigma_c, "e0": tx.e0,
-                        "e0_core": tx.e0_core, "d50": cfg.d50,
-                        "size": cfg.size, "strain_rate": cfg.strain_rate,
-                        "inertial_number": cfg.inertial_number, "resolved": cfg.to_dict()},
-             "results": {},
-             "run": {"wall_clock_s": time.time() - t0, "steps": tx.s.step, "grains": tx.n,
-                     "spheres": tx.s.n_members, "prep_trace": tx.trace},
-             "files": {"history": "history.csv"}}
-    atomic_write_json(stats_path + ".partial", stats)
+    close()
+    config = {"model": cfg.model, "sigma_c": cfg.sigma_c, "e0": tx.e0, "e0_core": tx.e0_core,
+              "d50": cfg.d50, "size": cfg.size, "strain_rate": cfg.strain_rate,
+              "inertial_number": cfg.inertial_number, "resolved": cfg.to_dict()}
+    run = {"wall_clock_s": time.time() - t0, "steps": tx.s.step, "grains": tx.n,
+           "spheres": tx.s.n_members, "prep_trace": tx.trace}
+    return _measure_and_write(folder, stats_record(config, {}, run))
+
+
+def _measure_and_write(folder: str, record: dict) -> dict:
+    """``record`` with the results of its history.csv (dem.triax_measures.stats_results),
+    written as stats.json.  If the measures fail the record is kept as stats.json.partial
+    (a rerun measures again without simulating) and the error is raised."""
+    from ..io import read_history
+
+    cols = read_history(os.path.join(folder, record["files"]["history"]))
+    history = TriaxHistory(eps1=cols["eps1"], eps_v=cols["eps_v"], sigma1=cols["sigma1"],
+                           sigma3=cols["sigma3"])
+    partial = os.path.join(folder, PARTIAL_FILE)
+    try:
+        results = stats_results(history)
+    except ValueError:
+        atomic_write_json(partial, record)
+        raise
+    stats = {**record, "results": results}
+    write_stats(folder, stats)
+    if os.path.exists(partial):
+        os.remove(partial)
     return stats
