@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from dembc_common.validate import ConfigError, param, validate_instance
 
 __all__ = ["GrainConfig", "E_MIN", "MODELS", "GRAIN_FRICTION_DEG", "PREP_FRICTION_DEG",
+           "CLOUD_SCALE", "CLOUD_SOLID_FRACTION", "SHAPE_POINTS", "CloudGrains", "cloud_grains",
            "clump_template", "e0_band_note"]
 
 MODELS = ("clumps", "spheres")
@@ -26,6 +27,14 @@ GRAIN_FRICTION_DEG = {"clumps": 26.0, "spheres": 18.0}
 #: their densest at 0 deg after one step, clumps interlock and reach e0 = 0.55 near 5 deg
 #: (docs/shear_box.md, Preparation)
 PREP_FRICTION_DEG = {"spheres": (3.0, 0.0), "clumps": (10.0, 5.0, 2.0, 0.0)}
+#: size of the grains in the loose cloud as a fraction of their final size (spheres: of d,
+#: clumps: of the circumscribing sphere), small enough for random sequential addition
+CLOUD_SCALE = {"spheres": 0.8, "clumps": 0.62}
+#: solid fraction of the loose cloud, which sets its size (random sequential addition
+#: slows down sharply above about 0.3)
+CLOUD_SOLID_FRACTION = 0.28
+#: Monte Carlo points of the clump shape metrics (d_circ to 1e-3)
+SHAPE_POINTS = 2**16
 
 
 @dataclass(frozen=True)
@@ -107,3 +116,48 @@ def e0_band_note(e0: float, target: float, tol: float) -> str:
     return (f"; outside e0 +- e0_tol = {target} +- {tol}"
             + (": the packing stalled above it" if e0 > target else
                ": it compacted past the band within one block (lower prep_steps)"))
+
+
+@dataclass(frozen=True)
+class CloudGrains:
+    """The grains of a specimen before growth: equivalent diameters ``d`` [m] (uniform by
+    number in [d_min, d_max]), circumscribing diameters ``d_circ`` [m] at full size (= d for
+    spheres), the cloud scale ``f0``, the union grain volume [m^3] at full size and the clump
+    template (None for spheres)."""
+
+    d: object
+    d_circ: object
+    f0: float
+    grain_volume: float
+    template: object = None
+
+    @property
+    def n(self) -> int:
+        return len(self.d)
+
+    @property
+    def cloud_volume(self) -> float:
+        """Volume of the circumscribing spheres at the cloud scale [m^3]."""
+        import numpy as np
+
+        return float(np.sum(np.pi / 6 * (self.f0 * self.d_circ) ** 3))
+
+
+def cloud_grains(cfg: GrainConfig, volume: float, rng) -> CloudGrains:
+    """The grains that fill ``volume`` [m^3] at the target void ratio e0 (their number from
+    the mean grain volume of the grading), sampled with ``rng``."""
+    import numpy as np
+
+    from ..packing import mean_grain_volume, sample_diameters
+
+    n = int(round(volume / ((1 + cfg.e0) * mean_grain_volume(cfg.d_min, cfg.d_max))))
+    d = sample_diameters(n, cfg.d_min, cfg.d_max, rng)
+    grain_volume = float(np.sum(np.pi / 6 * d ** 3))
+    if cfg.model == "spheres":
+        return CloudGrains(d, d, CLOUD_SCALE[cfg.model], grain_volume)
+    from ..clumps import principal_template, shape_metrics
+
+    template = clump_template(cfg.template)
+    unit, _ = principal_template(template, 1.0)
+    d_circ = d * shape_metrics(unit, n_points=SHAPE_POINTS).d_circ
+    return CloudGrains(d, d_circ, CLOUD_SCALE[cfg.model], grain_volume, template)

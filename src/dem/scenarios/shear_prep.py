@@ -21,10 +21,10 @@ from dembc_common.files import atomic_write_json, read_json
 
 from .. import measure
 from ..materials import Material
-from ..packing import mean_grain_volume, random_spheres, sample_diameters
+from ..packing import random_spheres
 from ..system import System, random_quaternions
 from ..walls import Plane, rectangle, saw_tooth
-from .grains import clump_template, e0_band_note
+from .grains import CLOUD_SOLID_FRACTION, cloud_grains, e0_band_note
 from .shear_config import ShearBoxConfig
 
 __all__ = ["Specimen", "build_specimen", "prepare", "save_specimen", "load_specimen",
@@ -32,16 +32,8 @@ __all__ = ["Specimen", "build_specimen", "prepare", "save_specimen", "load_speci
 
 #: gravity [m/s^2] along -z
 GRAVITY = (0, 0, -9.81)
-#: size of the grains in the loose cloud as a fraction of their final size (spheres: of d,
-#: clumps: of the circumscribing sphere), small enough for random sequential addition
-CLOUD_SCALE = {"spheres": 0.8, "clumps": 0.62}
-#: Monte Carlo points of the clump shape metrics (d_circ to 1e-3)
-SHAPE_POINTS = 2**16
 #: the cloud starts this far above the tooth tips [d50] (no grain starts inside a tooth)
 CLOUD_CLEARANCE_D50 = 0.05
-#: solid fraction of the loose cloud, which sets its height (random sequential addition
-#: slows down sharply above about 0.3)
-CLOUD_SOLID_FRACTION = 0.28
 #: the cloud reaches at least this multiple of the specimen height
 CLOUD_HEIGHT_MIN = 1.1
 #: box mode: the bottom wall extends this far [m] beyond the box before and after the travel
@@ -108,33 +100,21 @@ def _add_grains(s: System, cfg: ShearBoxConfig, rng, material: int) -> dict:
     """Grains at reduced size in a loose cloud; their number is from the target void ratio
     in the final box.  Returns n, the union grain volume [m^3], the scale f0 and the cloud top."""
     periodic = cfg.mode == "periodic"
-    V_box = cfg.area * (cfg.height - 0.5 * cfg.h_g)
-    n = int(round(V_box / ((1 + cfg.e0) * mean_grain_volume(cfg.d_min, cfg.d_max))))
-    d = sample_diameters(n, cfg.d_min, cfg.d_max, rng)
-    grain_volume = float(np.sum(np.pi / 6 * d ** 3))
-    f0 = CLOUD_SCALE[cfg.model]
-    if cfg.model == "spheres":
-        dc = d
-    else:
-        from ..clumps import principal_template, shape_metrics
-
-        template = clump_template(cfg.template)
-        unit, _ = principal_template(template, 1.0)
-        dc = d * shape_metrics(unit, n_points=SHAPE_POINTS).d_circ
+    g = cloud_grains(cfg, cfg.area * (cfg.height - 0.5 * cfg.h_g), rng)
+    n, d, f0 = g.n, g.d, g.f0
     # loose cloud of circumscribing spheres at scale f0, random sequential addition
     x_lo = 0.0 if periodic else 0.5 * cfg.d_max      # box: half a grain off the lateral walls
     x_hi = cfg.length if periodic else cfg.length - 0.5 * cfg.d_max
     z_lo = cfg.h_g + CLOUD_CLEARANCE_D50 * cfg.d50
-    circ = float(np.sum(np.pi / 6 * (f0 * dc) ** 3))
-    z_hi = max(z_lo + circ / (CLOUD_SOLID_FRACTION * (x_hi - x_lo) * cfg.width),
+    z_hi = max(z_lo + g.cloud_volume / (CLOUD_SOLID_FRACTION * (x_hi - x_lo) * cfg.width),
                CLOUD_HEIGHT_MIN * cfg.height)
-    x = random_spheres(0.5 * f0 * dc, (x_lo, 0.0, z_lo), (x_hi, cfg.width, z_hi),
+    x = random_spheres(0.5 * f0 * g.d_circ, (x_lo, 0.0, z_lo), (x_hi, cfg.width, z_hi),
                        period=(cfg.length if periodic else 0.0, cfg.width, 0.0), seed=cfg.seed)
     if cfg.model == "spheres":
         s.add_spheres(x, 0.5 * f0 * d, material)
     else:
-        s.add_clumps(template, f0 * d, x, quat=random_quaternions(n, rng), material=material)
-    return {"n": n, "grain_volume": grain_volume, "f0": f0, "z_hi": z_hi}
+        s.add_clumps(g.template, f0 * d, x, quat=random_quaternions(n, rng), material=material)
+    return {"n": n, "grain_volume": g.grain_volume, "f0": f0, "z_hi": z_hi}
 
 
 def _add_walls(s: System, cfg: ShearBoxConfig, z_hi: float, mats: dict) -> tuple[dict, float]:

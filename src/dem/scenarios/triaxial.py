@@ -27,13 +27,12 @@ from dembc_common.validate import ConfigError, param, validate_fields
 
 from .. import measure
 from ..materials import Material
-from ..packing import mean_grain_volume, random_spheres, sample_diameters
+from ..packing import random_spheres
 from ..system import System, random_quaternions
 from ..triax_measures import (HISTORY_FILE, STATS_FILE, TriaxHistory, stats_record, stats_results,
                               write_stats)
 from ..walls import Plane
-from .grains import GrainConfig, clump_template, e0_band_note
-from .shear_prep import CLOUD_SCALE, CLOUD_SOLID_FRACTION, SHAPE_POINTS
+from .grains import CLOUD_SOLID_FRACTION, GrainConfig, cloud_grains, e0_band_note
 
 HISTORY_COLUMNS = ["step", "time", "eps1", "eps_v", "sigma1", "sigma3", "sigma_x", "sigma_y", "e",
                    "coordination", "kinetic_energy"]
@@ -47,7 +46,7 @@ MIN_SIZE_D_MAX = 4.0
 WALL_FRICTION_DEG = 0.0          #: smooth rigid walls (paper section 3)
 
 # preparation: the shear box's recipe (docs/shear_box.md "Preparation"); the loose cloud's
-# constants (CLOUD_SCALE, CLOUD_SOLID_FRACTION, SHAPE_POINTS) are shear_prep's
+# grains and constants come from grains.cloud_grains
 #: servo speed limit while compacting: PREP_VMAX_SIDE of the cube side per PREP_VMAX_STEPS
 #: steps, and at least PREP_VMAX_MIN [m/s]
 PREP_VMAX_SIDE, PREP_VMAX_STEPS, PREP_VMAX_MIN = 0.05, 2e4, 0.05
@@ -160,23 +159,12 @@ class Triaxial:
         self.wall_mat = s.add_material(Material("wall", E_prep, cfg.nu_c, WALL_FRICTION_DEG, cfg.density))
         L = cfg.size
         V = L ** 3
-        n = int(round(V / ((1 + cfg.e0) * mean_grain_volume(cfg.d_min, cfg.d_max))))
-        d = sample_diameters(n, cfg.d_min, cfg.d_max, rng)
-        self.grain_volume = float(np.sum(np.pi / 6 * d ** 3))
-        f0 = CLOUD_SCALE[cfg.model]
-        if cfg.model == "spheres":
-            dc = d
-        else:
-            from ..clumps import principal_template, shape_metrics
-
-            self.template = clump_template(cfg.template)
-            unit, _ = principal_template(self.template, 1.0)
-            dc = d * shape_metrics(unit, n_points=SHAPE_POINTS).d_circ
-        self.f0 = f0
+        g = cloud_grains(cfg, V, rng)
+        n, d, f0 = g.n, g.d, g.f0
+        self.grain_volume, self.template, self.f0 = g.grain_volume, g.template, f0
         # a loose cloud in an enlarged cube; the walls start at its faces
-        circ = float(np.sum(np.pi / 6 * (f0 * dc) ** 3))
-        Lc = max(L, (circ / CLOUD_SOLID_FRACTION) ** (1 / 3))
-        x = random_spheres(0.5 * f0 * dc, (0, 0, 0), (Lc, Lc, Lc), seed=cfg.seed)
+        Lc = max(L, (g.cloud_volume / CLOUD_SOLID_FRACTION) ** (1 / 3))
+        x = random_spheres(0.5 * f0 * g.d_circ, (0, 0, 0), (Lc, Lc, Lc), seed=cfg.seed)
         if cfg.model == "spheres":
             s.add_spheres(x, 0.5 * f0 * d, self.grain)
         else:
