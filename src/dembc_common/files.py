@@ -78,19 +78,16 @@ def to_jsonable(obj: Any, nonfinite: str = "null") -> Any:
     f = lambda o: to_jsonable(o, nonfinite)  # noqa: E731
     if obj is None or isinstance(obj, (bool, str)):
         return obj
-    try:                                   # numpy is optional for this module
-        import numpy as np
-    except ImportError:  # pragma: no cover
-        np = None
-    if np is not None:
-        if isinstance(obj, np.bool_):
-            return bool(obj)
-        if isinstance(obj, np.integer):
-            return int(obj)
-        if isinstance(obj, np.floating):
-            return _float(float(obj), nonfinite)
-        if isinstance(obj, np.ndarray):
-            return f(obj.tolist())
+    import numpy as np                     # imported here: the module stays light
+
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return _float(float(obj), nonfinite)
+    if isinstance(obj, np.ndarray):
+        return f(obj.tolist())
     if isinstance(obj, int):
         return int(obj)
     if isinstance(obj, float):

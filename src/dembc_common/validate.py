@@ -62,12 +62,9 @@ def check_number(value: Any, name: str, rng: Range = Range(), *, nullable: bool 
         return None
     hint = rng.describe()
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        try:                                   # numpy scalars
-            import numpy as np
-            ok = isinstance(value, (np.integer, np.floating))
-        except ImportError:  # pragma: no cover
-            ok = False
-        if not ok:
+        import numpy as np                     # numpy scalars are numbers too
+
+        if not isinstance(value, (np.integer, np.floating)):
             raise fail(name, f"must be a number{f' ({hint})' if hint else ''}, got {value!r}")
     v = float(value)
     if not math.isfinite(v):
@@ -82,12 +79,9 @@ def check_int(value: Any, name: str, rng: Range = Range(), *,
     """``value`` as an int inside ``rng`` (a bool or a float such as 1.5 or 2.0 is refused)."""
     hint = rng.describe()
     if isinstance(value, bool) or not isinstance(value, int):
-        try:
-            import numpy as np
-            ok = isinstance(value, np.integer)
-        except ImportError:  # pragma: no cover
-            ok = False
-        if not ok:
+        import numpy as np
+
+        if not isinstance(value, np.integer):
             raise fail(name, f"must be an integer{f' ({hint})' if hint else ''}, "
                              f"got {value!r}")
     if not rng.contains(value):
