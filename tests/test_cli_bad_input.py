@@ -67,3 +67,18 @@ def test_triax_bad_parameter(tmp_path, capsys):
     rc, err = _run(capsys, ["triax", "--preset", "tiny", "--set", "size=abc", "-o", str(out)])
     assert rc == 2 and len(err) == 1 and "size" in err[0], err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("line,words", [
+    ('G = "abc"', "material G: must be a number"),
+    ("phi0_deg = nan", "material phi0_deg: must be finite"),
+    ("floor = -1.0", "material floor: -1 is out of range"),
+    ("nu = 0.7", "material nu: 0.7 is out of range"),
+])
+def test_bad_material_file_one_line_exit_2_nothing_written(tmp_path, capsys, line, words):
+    mat = tmp_path / "sand.toml"
+    mat.write_text(line + "\n")
+    out = tmp_path / "fe"
+    rc, err = _run(capsys, ["layer", "--rn", "0.3", "--material", str(mat), "-o", str(out)])
+    assert rc == 2 and len(err) == 1 and words in err[0], err
+    assert not out.exists()

@@ -40,7 +40,7 @@ from dem.triax_measures import (EPS_ELASTIC, HISTORY_FILE, MEASURES_VERSION, RES
                                 measure, mobilized_friction_deg, moving_average, peak,
                                 residual_friction, sin_psi_from_rate, stats_record, stats_results,
                                 strain_at_half_peak, write_stats)
-from dembc_common.validate import Range, check_number
+from dembc_common.validate import Range, check_number, check_schema
 
 __all__ = ["TriaxError", "TriaxConfig", "TriaxRun", "parse_stats", "read_history", "read_stats",
            "read_run", "write_run", "is_finished", "TriaxHistory", "TriaxMeasures", "measure",
@@ -129,14 +129,7 @@ def parse_stats(data: Any, source: str = "<stats>") -> tuple[TriaxConfig, dict, 
     fail = _failure(source)
     if not isinstance(data, dict):
         raise TriaxError(f"{source}: not a triax stats object (top level is {type(data).__name__})")
-    if data.get("schema") != SCHEMA:
-        raise fail("schema", f"must be {SCHEMA!r}, got {data.get('schema')!r}")
-    ver = data.get("schema_version")
-    if isinstance(ver, bool) or not isinstance(ver, int) or ver < 1:
-        raise fail("schema_version", f"must be an integer >= 1, got {ver!r}")
-    if ver > SCHEMA_VERSION:
-        raise fail("schema_version",
-                   f"{ver} is newer than this dembc reads ({SCHEMA_VERSION}); upgrade dembc")
+    check_schema(data, SCHEMA, SCHEMA_VERSION, fail)
     for sec in ("config", "results", "files"):
         if not isinstance(data.get(sec), dict):
             raise fail(sec, "missing" if sec not in data else "must be an object")

@@ -32,9 +32,11 @@ import dataclasses
 import math
 import os
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
+
+from dembc_common.validate import ConfigError, param, validate_instance
 
 #: Model name -> integer code used by the Numba kernel.
 MODEL_CODES = {"elastic": 0, "sand": 1, "dp": 2, "j2": 3}
@@ -42,6 +44,10 @@ MODEL_CODES = {"elastic": 0, "sand": 1, "dp": 2, "j2": 3}
 #: Keys accepted in a material TOML file (besides the dataclass fields): aliases.
 _TOML_ALIASES = ("l_d50", "sin_phir", "Mc")
 
+
+#: residual friction of the sand set S0 [deg]: asin(tan 32 deg), so that its residual wall
+#: friction in simple shear is 32 deg (design note A10)
+PHIR_DEG_S0 = math.degrees(math.asin(math.tan(math.radians(32.0))))
 
 #: header of a written material file
 TOML_COMMENT = "dembc Cosserat material (SI units; angles in degrees)"
@@ -67,38 +73,35 @@ class Material:
     K0, e0 : earth-pressure coefficient of the geostatic initial stress and initial void ratio.
     """
 
-    G: float = 30e6
-    nu: float = 0.25
-    Gc: float | None = None
-    d50: float = 0.5e-3
-    l: float | None = None
-    model: str = "sand"
-    phi0_deg: float = 25.0
-    phip_deg: float = 50.0
-    phir_deg: float = field(default_factory=lambda: math.degrees(math.asin(math.tan(math.radians(32.0)))))
-    phicv_deg: float | None = None
-    gamma_p: float = 0.10
-    gamma_r: float = 0.50
-    psi_max_deg: float | None = None
-    phi_deg: float = 40.0
-    psi_deg: float = 0.0
-    tau0: float = 0.0
-    hs: float = 0.0
-    floor: float = 0.2
-    K0: float = 0.6
-    e0: float = 0.55
+    G: float = param(30e6, gt=0, unit="Pa")
+    nu: float = param(0.25, gt=-1.0, lt=0.5)
+    Gc: float | None = param(None, ge=0, unit="Pa")
+    d50: float = param(0.5e-3, gt=0, unit="m")
+    l: float | None = param(None, gt=0, unit="m")
+    model: str = param("sand", choices=tuple(MODEL_CODES))
+    phi0_deg: float = param(25.0, ge=0, lt=90.0, unit="deg")
+    phip_deg: float = param(50.0, ge=0, lt=90.0, unit="deg")
+    phir_deg: float = param(PHIR_DEG_S0, gt=0, lt=90.0, unit="deg")
+    phicv_deg: float | None = param(None, ge=0, lt=90.0, unit="deg")
+    gamma_p: float = param(0.10, gt=0)
+    gamma_r: float = param(0.50, gt=0)
+    psi_max_deg: float | None = param(None, ge=0, lt=90.0, unit="deg")
+    phi_deg: float = param(40.0, ge=0, lt=90.0, unit="deg")
+    psi_deg: float = param(0.0, ge=0, lt=90.0, unit="deg")
+    tau0: float = param(0.0, ge=0, unit="Pa")
+    hs: float = param(0.0, unit="Pa, < 0: softening")
+    floor: float = param(0.2, ge=0, le=1.0)
+    K0: float = param(0.6, gt=0)
+    e0: float = param(0.55, gt=0, le=3.0, unit="void ratio")
 
     def __post_init__(self):
+        validate_instance(self, fail=lambda name, why: ConfigError(f"material {name}: {why}"))
         if self.Gc is None:
             object.__setattr__(self, "Gc", 0.5 * self.G)
         if self.l is None:
             object.__setattr__(self, "l", self.d50)
         if self.phicv_deg is None:
             object.__setattr__(self, "phicv_deg", self.phir_deg)
-        for name in ("G", "nu", "Gc", "d50", "l", "gamma_p", "gamma_r", "K0", "e0"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"material {name}={v!r} is not a finite number")
         if self.model not in MODEL_CODES:
             raise ValueError(f"material model={self.model!r} is unknown; valid: {', '.join(MODEL_CODES)}")
         if self.G <= 0:
@@ -262,7 +265,7 @@ class Material:
             d["l"] = lc
         try:
             return cls(**d)
-        except TypeError as exc:  # wrong value types
+        except (TypeError, ConfigError) as exc:  # wrong value types or ranges
             raise ValueError(f"{source}: {exc}") from None
 
     @classmethod

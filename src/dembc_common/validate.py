@@ -115,11 +115,14 @@ def schema_of(cls) -> dict:
     out = {}
     for f in dataclasses.fields(cls):
         t = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
-        out[f.name] = (t.split("[")[0].strip(), f.metadata.get("schema", Spec()))
+        out[f.name] = (t.split("[")[0].strip() if "|" not in t else t.strip(),
+                       f.metadata.get("schema", Spec()))
     return out
 
 
 def _check_value(name: str, t: str, spec: Spec, v: Any, fail) -> Any:
+    if t.endswith("| None"):                       # optional: None means "derived"
+        return None if v is None else _check_value(name, t[:-6].strip(), spec, v, fail)
     if t == "float":
         return check_number(v, name, spec.range, fail=fail)
     if t == "int":
