@@ -72,7 +72,7 @@ def main(argv=None):
         add_clumps_like(s, x, 2 * r, g, seed=1)
     else:
         s.add_spheres(x, r, g)
-    s._ensure_ready()
+    s.finalize()
     t_setup = time.perf_counter() - t0
     t0 = time.perf_counter()
     s.run(1)  # compiles the step loop (or loads it from the cache)

@@ -29,8 +29,7 @@ RN = (0.5, 0.25, 0.1)
 
 
 def main(small: bool = False, out: str | None = None, rns=RN) -> dict:
-    from bridge.laws import fit_laws, fit_table, points_from_stats
-    from bridge.stats import InterfaceStats
+    from bridge import InterfaceStats, fit_laws, fit_table, points_from_stats
     from dem.scenarios.shear_box import make_config, run_shear
 
     preset = "tiny" if small else "quick"

@@ -31,7 +31,7 @@ import sys
 def main(small: bool = False, laws_path: str | None = None, rn: float = 0.3,
          out: str | None = None) -> dict:
     import cosserat as cs
-    from bridge.laws import Laws, fit_paper
+    from bridge import Laws, fit_paper
 
     laws = Laws.read(laws_path) if laws_path else fit_paper()
     ev = laws.evaluate(rn)                                    # {"Rn", "A", "B", "C", "regime"}

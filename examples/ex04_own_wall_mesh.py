@@ -49,11 +49,8 @@ def write_corrugated_stl(path, length_mm=3.0, width_mm=3.0, amplitude_mm=0.2, wa
 
 
 def main(small: bool = False, out: str = "runs/examples/ex04", seed: int = 3) -> dict:
-    from dem.io import write_mesh_vtu, write_particles_vtu
-    from dem.materials import Material
-    from dem.packing import random_spheres
-    from dem.system import System
-    from dem.walls import mesh_from_file
+    from dem import (Material, System, mesh_from_file, random_spheres, write_mesh_vtu,
+                     write_particles_vtu)
 
     os.makedirs(out, exist_ok=True)
     L = 3e-3                                                    # periodic cell, m
@@ -68,6 +65,7 @@ def main(small: bool = False, out: str = "runs/examples/ex04", seed: int = 3) ->
     sand = s.add_material(Material("sand", E_c=10e6, friction_deg=20.0, rolling=True))
     s.add_spheres(x, radii, sand)
     w = s.add_wall("plate", wall_mesh, sand)
+    s.finalize()                                                # the runtime arrays (s.B, s.M)
     weight = float(s.B.m.sum() * G)
     s.run(400_000, callback=lambda s: np.abs(s.B.v).max() < 1e-6, every=2000)
     load = float(-s.wall_force(w)[2])                           # grains push the plate down

@@ -56,7 +56,7 @@ def ci1_closed_form(r: float = 0.5, a: float = 0.5) -> float:
 
 
 def main(small: bool = False, out: str = "runs/examples/ex05", rn: float = 0.5) -> dict:
-    from dem.clumps import ClumpTemplate, shape_metrics
+    from dem import ClumpTemplate, shape_metrics
     from dem.scenarios.shear_box import make_config, run_shear
 
     os.makedirs(out, exist_ok=True)

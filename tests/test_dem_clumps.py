@@ -6,6 +6,7 @@ import pytest
 
 from dem.clumps import ClumpTemplate, paper_template
 from dem.materials import Material
+from dem.quat import rotmat as _rotmat
 from dem.system import System
 from dem.walls import Plane, rectangle
 
@@ -41,14 +42,13 @@ def _free_clump(omega_body, dt_factor=0.5):
     s = System(gravity=(0, 0, 0), damping=0.0, dt_safety=dt_factor, threads=1)
     g = s.add_material(Material())
     s.add_clumps(tpl, 10e-3, [[0, 0, 0]], quat=[[1, 0, 0, 0]], material=g)
-    s._ensure_ready()
+    s.finalize()
     s.set_velocities([0], angular_velocity=np.asarray(omega_body, float))  # body frame = global at q0
     return s
 
 
 def _energy_and_L(s):
     q = s.B.q[0]
-    from dem.system import _rotmat
 
     R = _rotmat(q[None])[0]
     wb = R.T @ s.B.w[0]
@@ -79,7 +79,6 @@ def test_torque_free_clump_near_intermediate_axis_conserves_energy_and_momentum(
 
 
 def _body_axis(s, k):
-    from dem.system import _rotmat
 
     return _rotmat(s.B.q[:1])[0][:, k]
 
@@ -106,6 +105,7 @@ def _dumbbell_on_incline(theta_deg, mu):
 
 def test_two_sphere_clump_on_incline_sticks_or_slides():
     s, down = _dumbbell_on_incline(10.0, 0.3)  # tan 10 deg = 0.18 < 0.3: stays put
+    s.finalize()
     x0 = s.B.x[0].copy()
     s.run(4000)
     assert abs((s.B.x[0] - x0) @ down) < 1e-8  # elastic creep of the tangential springs only
@@ -127,6 +127,7 @@ def test_clump_dropped_on_plane_rests_with_plane_carrying_its_weight():
     g = s.add_material(Material(E_c=30e6))
     s.add_clumps(paper_template(), 1e-3, [[0, 0, 1.2e-3]], material=g, seed=4)
     w = s.add_wall("ground", Plane((0, 0, 0), (0, 0, 1)), g)
+    s.finalize()
     weight = s.B.m[0] * G
     s.run(400_000, callback=lambda s: np.abs(s.B.v).max() < 1e-8 and np.abs(s.B.w).max() < 1e-5,
           every=2000)

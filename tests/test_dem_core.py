@@ -4,10 +4,11 @@ import math
 import numpy as np
 import pytest
 
-from dem.materials import ContactModel, Material
+from dem.engine import rebuild
+from dem.materials import Material
 from dem.packing import random_spheres
 from dem.system import SimulationError, System
-from dem.walls import Plane, TriangleMesh, rectangle, saw_tooth
+from dem.walls import Plane, rectangle, saw_tooth
 
 G = 9.81
 E_C = 300e6
@@ -28,7 +29,7 @@ def test_head_on_collision_duration_and_restitution():
     s = System(gravity=(0, 0, 0), damping=0.0, threads=1)
     g = s.add_material(Material(friction_deg=26.0))
     s.add_spheres([[0, 0, 0], [2 * r + 1e-6, 0, 0]], r, g, v=[[v0, 0, 0], [-v0, 0, 0]])
-    s._ensure_ready()
+    s.finalize()
     kn = E_C * r  # E_c 2 r r / (2 r)
     T = math.pi * math.sqrt(0.5 * sphere_mass(r) / kn)
     s.S = s.S._replace(dt=T / 400)
@@ -80,7 +81,7 @@ def test_linear_momentum_conserved_to_round_off():
     g = s.add_material(Material(friction_deg=26.0))
     radii = r * (1 + 0.02 * rng.uniform(-1, 1, len(x)))
     s.add_spheres(x, radii, g, v=rng.normal(0, 0.05, (len(x), 3)), w=rng.normal(0, 50, (len(x), 3)))
-    s._ensure_ready()
+    s.finalize()
     p0 = (s.B.m[:, None] * s.B.v).sum(0)
     s.run(3000)
     p1 = (s.B.m[:, None] * s.B.v).sum(0)
@@ -296,7 +297,7 @@ def test_history_survives_rebuild_bit_for_bit():
     a, b = make(), make()
     a.run(300)
     b.run(150)
-    b._rebuild()  # forced extra rebuild halfway
+    rebuild(b)  # forced extra rebuild halfway
     b.run(150)
     assert a.n_rebuilds < b.n_rebuilds
     assert np.array_equal(a.B.x, b.B.x) and np.array_equal(a.B.w, b.B.w)
@@ -312,6 +313,7 @@ def test_settled_packing_loads_the_plane_with_its_weight():
     g = s.add_material(Material(E_c=10e6, rolling=True))
     s.add_spheres(x, radii, g)
     w = s.add_wall("ground", Plane((0, 0, 0), (0, 0, 1)), g)
+    s.finalize()
     weight = s.B.m.sum() * G
     s.run(200_000, callback=lambda s: np.abs(s.B.v).max() < 1e-7, every=5000)
     assert np.abs(s.B.v).max() < 1e-7
@@ -416,6 +418,25 @@ def test_runaway_stops_with_step_and_saves_last_good_state(tmp_path):
     back = System.load(err.value.path)
     assert back.step < err.value.step
     assert np.all(np.isfinite(back.B.x))
+
+
+def test_finalize_is_explicit_and_idempotent_and_a_new_material_keeps_the_state():
+    s = System(gravity=(0, 0, -G), damping=0.0, threads=1)
+    g = s.add_material(Material())
+    s.add_spheres([[0, 0, 0]], 1e-3, g, v=[[0.01, 0, 0]])
+    with pytest.raises(AttributeError):
+        s.B  # noqa: B018  (no lazy arrays: finalize() builds them)
+    s.finalize()
+    B = s.B
+    s.finalize()
+    assert s.B is B  # nothing rebuilt
+    s.run(100)
+    x = s.B.x.copy()
+    g2 = s.add_material(Material(friction_deg=10.0))
+    assert np.array_equal(s.B.x, x) and s.C.tanphi.shape == (2, 2)
+    s.add_spheres([[5e-3, 0, 0]], 1e-3, g2)
+    s.run(1)
+    assert s.n_bodies == 2 and s.B.x[0, 0] > x[0, 0]  # the first sphere kept its motion
 
 
 def test_save_load_continues_identically(tmp_path):

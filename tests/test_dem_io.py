@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from dem import io as dio
+from dembc_common.files import atomic_output
 
 
 def _no_temp(folder):
@@ -24,11 +25,11 @@ def test_atomic_json_failure_keeps_old_file_and_leaves_no_temp(tmp_path):
     assert _no_temp(tmp_path)
     # a failure while writing (not serializing) also cleans up
 
-    def bad_write(fh):
-        fh.write("partial")
-        raise RuntimeError("disk full")
     with pytest.raises(RuntimeError):
-        dio._atomic(p, bad_write, binary=False)
+        with atomic_output(p) as tmp:
+            with open(tmp, "w") as fh:
+                fh.write("partial")
+            raise RuntimeError("disk full")
     assert dio.read_json(p) == {"a": 1} and _no_temp(tmp_path)
     dio.atomic_write_text(tmp_path / "sub" / "x.txt", "hi")       # creates the folder
     assert (tmp_path / "sub" / "x.txt").read_text() == "hi"

@@ -22,111 +22,33 @@ with ``repr`` (round-trip exact), non-finite as ``nan``, ``inf``, ``-inf``.
 from __future__ import annotations
 
 import csv
-import dataclasses
 import datetime as _dt
-import enum
 import io as _io
 import json
-import math
 import os
 import platform
-import tempfile
 import xml.etree.ElementTree as ET
+from dataclasses import asdict
 from importlib import metadata
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from dembc_common.files import (atomic_output, atomic_write_bytes, atomic_write_json,
+                                atomic_write_text, read_json, to_jsonable)
+
+from .walls import Plane
+
 __all__ = ["atomic_write_text", "atomic_write_bytes", "atomic_write_json", "read_json",
            "to_jsonable", "History", "read_history", "write_profiles_csv", "read_profiles_csv",
-           "write_particles_vtu", "write_mesh_vtu", "write_pvd", "read_pvd", "resolved_config"]
+           "write_particles_vtu", "write_mesh_vtu", "write_pvd", "read_pvd", "resolved_config",
+           "STATE_SCHEMA", "state_dict", "system_config", "write_state", "read_state",
+           "save_system", "load_extra"]
 
 
 # ------------------------------------------------------------------ atomic files
-
-
-def _atomic(path, write, binary: bool) -> None:
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8",
-                                                                            "newline": ""})) as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
-def atomic_write_text(path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temp file in the same folder and os.replace: readers see
-    the old file or the new one, never a partial one."""
-    _atomic(path, lambda fh: fh.write(text), binary=False)
-
-
-def atomic_write_bytes(path, data: bytes) -> None:
-    """Binary version of :func:`atomic_write_text`."""
-    _atomic(path, lambda fh: fh.write(data), binary=True)
-
-
-def _float(x: float, nonfinite: str):
-    if math.isfinite(x):
-        return x
-    if nonfinite == "null":
-        return None
-    return "NaN" if math.isnan(x) else ("Infinity" if x > 0 else "-Infinity")
-
-
-def to_jsonable(obj: Any, nonfinite: str = "null") -> Any:
-    """Plain-JSON copy of ``obj``: dataclasses -> dicts, numpy scalars/arrays -> numbers/lists,
-    tuples/sets -> lists, paths/enums -> strings, mapping keys -> strings; non-finite floats
-    -> None (``nonfinite="null"``) or "NaN"/"Infinity"/"-Infinity" (``"string"``).
-    Anything else raises TypeError."""
-    if nonfinite not in ("null", "string"):
-        raise ValueError(f"nonfinite must be 'null' or 'string', got {nonfinite!r}")
-    f = lambda o: to_jsonable(o, nonfinite)  # noqa: E731
-    if obj is None or isinstance(obj, (bool, str)):
-        return obj
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return _float(float(obj), nonfinite)
-    if isinstance(obj, np.ndarray):
-        return f(obj.tolist())
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {fl.name: f(getattr(obj, fl.name)) for fl in dataclasses.fields(obj)}
-    if isinstance(obj, Mapping):
-        return {str(k): f(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple, set, frozenset)):
-        return [f(v) for v in (sorted(obj) if isinstance(obj, (set, frozenset)) else obj)]
-    if isinstance(obj, enum.Enum):
-        return f(obj.value)
-    if isinstance(obj, os.PathLike):
-        return os.fspath(obj)
-    raise TypeError(f"cannot write {type(obj).__name__} to JSON: {obj!r:.80}")
-
-
-def atomic_write_json(path, obj: Any, nonfinite: str = "null", indent: int = 2) -> None:
-    """Serialize ``obj`` (see :func:`to_jsonable`) and write it atomically.  Serialization
-    happens before any file is touched, so a failure leaves the old file intact and no temp
-    file behind."""
-    text = json.dumps(to_jsonable(obj, nonfinite), indent=indent, allow_nan=False) + "\n"
-    atomic_write_text(path, text)
-
-
-def read_json(path) -> Any:
-    """Load a JSON file (strict; ``null`` stays None)."""
-    with open(path, encoding="utf-8") as fh:
-        return json.load(fh)
+# atomic_write_text/bytes/json, to_jsonable and read_json are dembc_common.files' (imported above)
 
 
 # ------------------------------------------------------------------ CSV
@@ -271,19 +193,9 @@ def read_profiles_csv(path) -> dict:
 
 def _atomic_meshio(path, mesh) -> None:
     import meshio
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=".vtu", dir=p.parent)
-    os.close(fd)
-    try:
+
+    with atomic_output(path, suffix=".vtu") as tmp:
         meshio.write(tmp, mesh, file_format="vtu")
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 def write_particles_vtu(path, centres, radii, point_data: Mapping[str, Any] | None = None) -> None:
@@ -362,3 +274,86 @@ def resolved_config(obj: Any, **extra) -> dict:
            "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
     rec.update(to_jsonable(extra))
     return rec
+
+
+# ------------------------------------------------------------------ engine checkpoint
+#: version of the checkpoint layout (state_dict keys); a file with a newer one is refused
+STATE_SCHEMA = 1
+#: runtime arrays of the checkpoint, by System attribute (dem.state namedtuples)
+_STATE_GROUPS = ("B", "M", "P", "WS", "WR")
+#: fields rebuilt from the thread count on load, never stored
+_DERIVED = ("chunk_rows", "chunk_r")
+
+
+def system_config(s) -> dict:
+    """Resolved configuration of a System (JSON-able): settings, materials, walls, sizes."""
+    s.finalize()
+    return {"period": s.period.tolist(), "gravity": s.gravity.tolist(),
+            "damping": s.damping, "dt": s.S.dt, "dt_critical": s.critical_time_step(),
+            "skin": s.S.skin, "mass_scale": s.mass_scale, "threads": s.threads,
+            "contact": asdict(s.contact),
+            "materials": [m.to_dict() for m in s.materials],
+            "walls": [{"name": w.name, "kind": type(w.geometry).__name__, "material": w.material,
+                       "velocity": w.velocity.tolist(), "radius_factor": w.radius_factor,
+                       "origin": w.origin.tolist(), "servo_dir": np.asarray(w.servo_dir).tolist(),
+                       "servo_target": w.servo_target, "servo_gain": w.servo_gain,
+                       "servo_vmax": w.servo_vmax} for w in s.walls],
+            "n_bodies": s.n_bodies, "n_members": s.n_members}
+
+
+def state_dict(s, light: bool = False) -> dict:
+    """All arrays and settings needed to continue a System's run exactly (numpy only):
+    ``schema``, ``time``, ``step``, ``<group>.<field>`` copies of the runtime arrays and,
+    unless ``light``, ``config`` (JSON of :func:`system_config`) and the wall geometries
+    (``wall<i>.point``/``.normal`` or ``.vertices``/``.faces``)."""
+    s.finalize()
+    d = {"schema": STATE_SCHEMA, "time": s.time, "step": s.step}
+    for group in _STATE_GROUPS:
+        nt = getattr(s, group)
+        for name in nt._fields:
+            if name in _DERIVED:
+                continue
+            d[f"{group}.{name}"] = getattr(nt, name).copy()
+    if not light:
+        d["config"] = json.dumps(s.config())
+        for wi, w in enumerate(s.walls):
+            g = w.geometry
+            if isinstance(g, Plane):
+                d[f"wall{wi}.point"], d[f"wall{wi}.normal"] = g.point, g.normal
+            else:
+                d[f"wall{wi}.vertices"], d[f"wall{wi}.faces"] = g.vertices, g.faces
+    return d
+
+
+def write_state(d: Mapping[str, Any], path) -> None:
+    """Write a full state dict (with ``config``) as ``.npz`` atomically (no pickle)."""
+    with atomic_output(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, **{k: np.asarray(v) for k, v in d.items()})
+
+
+def read_state(path) -> dict:
+    """The arrays of a checkpoint written by :func:`write_state`; refuses newer schemas."""
+    with np.load(path, allow_pickle=False) as z:
+        d = {k: z[k] for k in z.files}
+    if int(d["schema"]) > STATE_SCHEMA:
+        raise ValueError(f"{path}: state schema {int(d['schema'])} is newer than this "
+                         f"version supports ({STATE_SCHEMA})")
+    return d
+
+
+def save_system(s, path, extra: Mapping[str, Any] | None = None) -> None:
+    """Save the complete state of a System (atomic write, numpy .npz, no pickle).
+
+    ``extra``: arrays of the caller (e.g. a scenario's per-grain bookkeeping) stored in
+    the same file, so that they are never out of step with the engine state; read them
+    back with :func:`load_extra`."""
+    d = state_dict(s)
+    d.update({f"extra.{k}": np.asarray(v) for k, v in (extra or {}).items()})
+    write_state(d, path)
+
+
+def load_extra(path) -> dict:
+    """The ``extra`` arrays saved with :func:`save_system` (empty for files without any)."""
+    with np.load(path, allow_pickle=False) as z:
+        return {k[len("extra."):]: z[k] for k in z.files if k.startswith("extra.")}

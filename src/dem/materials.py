@@ -47,21 +47,6 @@ class Material:
         return asdict(self)
 
 
-def paper_clump_grain() -> Material:
-    """Clump grains of the paper (Table 1): E_c 300 MPa, nu_c 0.3, mu 26 deg."""
-    return Material("clump_grain", 300e6, 0.3, 26.0, 2600.0)
-
-
-def paper_sphere_grain() -> Material:
-    """Spheres with contact moments (Fig. 5): mu 18 deg, beta 0.7, eta 0.4."""
-    return Material("sphere_grain", 300e6, 0.3, 18.0, 2600.0, rolling=True, beta=0.7, eta=0.4)
-
-
-def paper_wall(rolling: bool = False) -> Material:
-    """Groove/box walls: phi_w = 18 deg (paper section 4.1)."""
-    return Material("wall", 300e6, 0.3, 18.0, 2600.0, rolling=rolling, beta=0.7, eta=0.4)
-
-
 @dataclass(frozen=True)
 class ContactModel:
     """How contact stiffness is computed.

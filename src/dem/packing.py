@@ -105,17 +105,17 @@ def add_clumps_like(system, x, d, material=0, template=None, seed=0, growth_step
     ``growth_steps`` increments, each followed by ``relax_steps`` damped steps, until
     their equivalent diameter is d (union volume = sphere volume).  Returns the body ids.
     """
-    from .clumps import paper_template, principal_template, shape_metrics
+    from .clumps import enclosing_sphere, paper_template, principal_template
 
     template = template or paper_template()
     unit, _ = principal_template(template, 1.0)
-    dc = shape_metrics(unit, n_points=2**16).d_circ  # circumscribing diameter per unit d_eq
+    _, dc = enclosing_sphere(unit)  # circumscribing diameter per unit d_eq
     d = np.asarray(d, float)
     ids = system.add_clumps(template, d / dc, x, material=material, seed=seed)
     total = dc
     f = total ** (1.0 / growth_steps)
     damping0 = system.damping
-    system._ensure_ready()
+    system.finalize()
     system.S = system.S._replace(damping=relax_damping)
     for _ in range(growth_steps):
         system.scale_particles(f)

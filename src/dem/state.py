@@ -5,6 +5,11 @@ body; clump members of body b are members first[b] .. first[b+1]-1.
 """
 from collections import namedtuple
 
+#: wall-contact history slots per member row (WallRows.key/rec): the most wall features
+#: (faces, edges, vertices, planes) one member may touch at once; a member touching more
+#: stops the run with a slot overflow (dem.engine.run), so the value only bounds memory.
+SLOTS = 8
+
 #: rigid bodies (Nb): position (wrapped in periodic directions), half-step velocity and
 #: angular velocity (global), orientation quaternion (w, x, y, z; body -> global),
 #: global angular momentum (aspherical bodies), mass, principal inertia, flags
@@ -31,7 +36,8 @@ WallState = namedtuple("WallState", "disp disp0 vel vel_presc mat radf origin fo
                                     "ncontact servo_dir servo_target servo_gain servo_vmax "
                                     "force_sum n_sum")
 
-#: member rows near walls, their candidate features and contact slots.
+#: member rows near walls, their candidate features and contact slots: key (rows, SLOTS) the
+#: feature id of each slot (-1 free), rec (rows, SLOTS, kernels.walls.NSLOT) its history.
 WallRows = namedtuple("WallRows", "chunk_r rows start feat key rec")
 
 #: per-chunk scratch and reduction buffers of the wall loop.

@@ -6,7 +6,11 @@ dicts or closures.
 
 Numba's on-disk cache does not notice when a kernel in *another* file changes (a
 cached caller keeps the old callee).  The cache directory is therefore keyed by a
-hash of all kernel sources, so any edit (or upgrade) recompiles everything once.
+hash of all kernel sources and of the flags' module (``dembc_common.jit``), so any
+edit (or upgrade) recompiles everything once.
+
+``JIT``/``JIT_PAR`` are re-exported from :mod:`dembc_common.jit` (the kernels import
+``from . import JIT, JIT_PAR``).
 """
 import hashlib
 import os
@@ -14,11 +18,16 @@ from pathlib import Path
 
 import numba
 
+from dembc_common import jit as _jit
+from dembc_common.jit import JIT, JIT_PAR
+
+__all__ = ["JIT", "JIT_PAR"]
+
 
 def _cache_dir() -> str:
     here = Path(__file__).parent
     h = hashlib.sha1()
-    for p in sorted(here.glob("*.py")):
+    for p in sorted(here.glob("*.py")) + [Path(_jit.__file__)]:
         h.update(p.name.encode())
         h.update(p.read_bytes())
     tag = f"dembc-{h.hexdigest()[:12]}"
@@ -49,6 +58,3 @@ numba.config.CACHE_DIR = _cache_dir()
 # or NUMBA_THREADING_LAYER_PRIORITY set by the user still win.
 if "NUMBA_THREADING_LAYER" not in os.environ and "NUMBA_THREADING_LAYER_PRIORITY" not in os.environ:
     numba.config.THREADING_LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
-
-JIT = dict(cache=True, fastmath=False, nogil=True, error_model="numpy")
-JIT_PAR = dict(JIT, parallel=True)

@@ -4,7 +4,7 @@
 status 0 = all done, 1 = neighbour lists must be rebuilt (Verlet criterion fired;
 the step was completed), 2 = a body became non-finite or exceeded vmax,
 3 = wall contact slots overflowed.  Arguments are namedtuples of arrays built in
-``dem.system``; the parallel kernels themselves take plain arrays.
+``dem.engine``; the parallel kernels themselves take plain arrays.
 """
 import math
 
