@@ -245,27 +245,29 @@ def _contact_tables(s):
 
 
 # ---------------------------------------------------------------------- changing bodies
-def set_kinematic(s, bodies, velocity=None, angular_velocity=None) -> None:
-    """Make bodies kinematic: they move with the given (or current) velocity and spin
-    whatever the forces on them (their loads are still recorded in ``B.F``/``B.T``)."""
+def _assign_motion(s, bodies, velocity, angular_velocity) -> np.ndarray:
+    """Body velocities [m/s] and angular velocities [rad/s] where given; the body indices."""
     s.finalize()
     idx = np.atleast_1d(np.asarray(bodies, np.int64))
     if velocity is not None:
         s.B.v[idx] = velocity
     if angular_velocity is not None:
         s.B.w[idx] = angular_velocity
+    return idx
+
+
+def set_kinematic(s, bodies, velocity=None, angular_velocity=None) -> None:
+    """Make bodies kinematic: they move with the given (or current) velocity and spin
+    whatever the forces on them (their loads are still recorded in ``B.F``/``B.T``)."""
+    idx = _assign_motion(s, bodies, velocity, angular_velocity)
     s.B.flag[idx] |= KINEMATIC
     _sync_member_velocities(s)
 
 
 def set_velocities(s, bodies, velocity=None, angular_velocity=None) -> None:
     """Set body velocities (m/s) and angular velocities (rad/s, global axes)."""
-    s.finalize()
-    idx = np.atleast_1d(np.asarray(bodies, np.int64))
-    if velocity is not None:
-        s.B.v[idx] = velocity
+    idx = _assign_motion(s, bodies, velocity, angular_velocity)
     if angular_velocity is not None:
-        s.B.w[idx] = angular_velocity
         asph = idx[(s.B.flag[idx] & ASPHERICAL) == ASPHERICAL]
         if len(asph):
             s.B.L[asph] = angular_momentum(s.B.q[asph], s.B.w[asph], s.B.I[asph])

@@ -100,49 +100,31 @@ class System:
         self._templates = {}  # clump templates in their principal frame, by shape
         self._ready = False  # runtime arrays up to date (builder.finalize)
 
-    # ------------------------------------------------------------------ building (dem.builder)
-    add_material = builder.add_material
-    add_spheres = builder.add_spheres
-    add_bodies = builder.add_bodies
-    add_clumps = builder.add_clumps
-    add_wall = builder.add_wall
-    wall_id = builder.wall_id
-    set_material = builder.set_material
-    set_kinematic = builder.set_kinematic
-    set_velocities = builder.set_velocities
-    scale_particles = builder.scale_particles
-    finalize = builder.finalize
     n_bodies = property(builder.n_bodies)
     n_members = property(builder.n_members)
-
-    # ------------------------------------------------------------------ running (dem.engine)
-    run = engine.run
     dt = property(engine.time_step)
-    set_time_step = engine.set_time_step
-    critical_time_step = engine.critical_time_step
-    set_damping = engine.set_damping
-    kinetic_energy = engine.kinetic_energy
-    elastic_energy = engine.elastic_energy
-    contacts = engine.contacts
-    unbalanced_force = engine.unbalanced_force
-
-    # ------------------------------------------------------------------ walls (dem.servo)
-    set_wall_velocity = servo.set_wall_velocity
-    set_servo = servo.set_servo
-    move_wall = servo.move_wall
-    wall_displacement = servo.wall_displacement
-    wall_force = servo.wall_force
-    mean_wall_forces = servo.mean_wall_forces
-    wall_torque = servo.wall_torque
-    wall_stiffness = servo.wall_stiffness
-
-    # ------------------------------------------------------------------ checkpoints (dem.io)
-    state_dict = dio.state_dict
-    config = dio.system_config
-    save = dio.save_system
     load_extra = staticmethod(dio.load_extra)
 
     @classmethod
     def load(cls, path, threads=None) -> "System":
         """Load a state written by :meth:`save`; continuing it reproduces the original run."""
         return builder.from_state(cls, dio.read_state(path), threads)
+
+
+#: The methods of :class:`System`, by the module that implements them (method name, or
+#: (method name, function name) where they differ); each function's docstring is the
+#: method's documentation (``help(System.add_spheres)``).
+METHODS = {
+    builder: ("add_material", "add_spheres", "add_bodies", "add_clumps", "add_wall", "wall_id",
+              "set_material", "set_kinematic", "set_velocities", "scale_particles", "finalize"),
+    engine: ("run", "set_time_step", "critical_time_step", "set_damping", "kinetic_energy",
+             "elastic_energy", "contacts", "unbalanced_force"),
+    servo: ("set_wall_velocity", "set_servo", "move_wall", "wall_displacement", "wall_force",
+            "mean_wall_forces", "wall_torque", "wall_stiffness"),
+    dio: ("state_dict", ("config", "system_config"), ("save", "save_system")),
+}
+for _module, _names in METHODS.items():
+    for _entry in _names:
+        _method, _func = (_entry, _entry) if isinstance(_entry, str) else _entry
+        setattr(System, _method, getattr(_module, _func))
+del _module, _names, _entry, _method, _func

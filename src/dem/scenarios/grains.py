@@ -10,9 +10,10 @@ before a scenario creates any folder.  SI units; angles in degrees where named `
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from typing import ClassVar, Mapping  # noqa: F401 - ClassVar: dataclasses reads the annotation
 
-from dembc_common.validate import ConfigError, param, validate_instance
+from dembc_common.validate import ConfigError, param, validate_fields, validate_instance
 
 __all__ = ["GrainConfig", "E_MIN", "MODELS", "GRAIN_FRICTION_DEG", "PREP_FRICTION_DEG",
            "CLOUD_SCALE", "CLOUD_SOLID_FRACTION", "SHAPE_POINTS", "CloudGrains", "cloud_grains",
@@ -39,7 +40,10 @@ SHAPE_POINTS = 2**16
 
 @dataclass(frozen=True)
 class GrainConfig:
-    """Sand, contact law and preparation (the shear test's defaults; the triaxial test
+    """
+
+    #: what a field is called in messages ("unknown <WHAT>(s): ...")
+    WHAT: ClassVar[str] = "parameter"Sand, contact law and preparation (the shear test's defaults; the triaxial test
     overrides the grain size, its grains being 10x the sand's as in the paper)."""
 
     model: str = param("spheres", choices=MODELS)  #: "clumps" (4-sphere grains) or "spheres" (with contact moments)
@@ -81,6 +85,16 @@ class GrainConfig:
             raise ConfigError(f"e0 = {self.e0} is below what the grading can reach for "
                               f"{self.model} (densest random packing e ~ {E_MIN[self.model]}); "
                               f"use e0 >= {E_MIN[self.model]}")
+
+    def to_dict(self) -> dict:
+        """Plain values (tuples as lists), the keys of config.json."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: Mapping):
+        """Built from user values, each checked against its field's schema first (unknown
+        keys, types, ranges, tuple lengths: one-line :class:`ConfigError`)."""
+        return cls(**validate_fields(cls, d, what=cls.WHAT))
 
     @property
     def grain_friction(self) -> float:

@@ -11,11 +11,13 @@ the groove valleys.
 """
 from __future__ import annotations
 
+from typing import ClassVar
+
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
-from dembc_common.validate import ConfigError, param, validate_fields
+from dembc_common.validate import ConfigError, param
 
 from .grains import GrainConfig
 
@@ -33,6 +35,8 @@ U_TOL = 1e-12
 class ShearBoxConfig(GrainConfig):
     """Configuration of one shear test: the grains of :class:`GrainConfig` plus geometry,
     loading and output (SI units; angles in degrees where named ``*_deg``)."""
+
+    WHAT: ClassVar[str] = "shear-test parameter"
 
     Rn: float = param(1.0, ge=0, unit="h_g/d50")  #: normalized roughness of the bottom wall
     mode: str = param("periodic", choices=MODES)  #: "box" (the paper's) or "periodic" (infinite interface)
@@ -124,18 +128,6 @@ class ShearBoxConfig(GrainConfig):
     def profile_u(self) -> float:
         """u_x [m] of the profile snapshot."""
         return self.u_profile or self.residual[1]
-
-    def to_dict(self) -> dict:
-        """Plain values (tuples as lists), the keys of config.json."""
-        d = asdict(self)
-        d["residual"] = list(self.residual)
-        d["prep_friction_deg"] = list(self.prep_friction_deg)
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "ShearBoxConfig":
-        """Checked against the schema first (unknown keys, types, ranges, tuple lengths)."""
-        return cls(**validate_fields(cls, d, what="shear-test parameter"))
 
 
 PRESETS = {

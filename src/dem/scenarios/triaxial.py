@@ -13,17 +13,16 @@ complete stats.json (schema ``dembc.triax_stats``, read by bridge.triax).
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import time
 from dataclasses import dataclass
-from typing import Mapping
+from typing import ClassVar
 
 import numpy as np
 
 from dembc_common.files import atomic_write_json, read_json
-from dembc_common.validate import ConfigError, param, validate_fields
+from dembc_common.validate import ConfigError, param
 
 from .. import measure
 from ..materials import Material
@@ -79,6 +78,8 @@ class TriaxialConfig(GrainConfig):
     triaxial default differs are redeclared here, then the fields of the test itself.
     """
 
+    WHAT: ClassVar[str] = "triaxial parameter"
+
     d50: float = param(5e-3, gt=0, le=0.1, unit="m")  #: 10x the sand's, as in the paper
     d_min: float = param(2.5e-3, gt=0, le=0.1, unit="m")
     d_max: float = param(7.5e-3, gt=0, le=0.1, unit="m")
@@ -104,16 +105,6 @@ class TriaxialConfig(GrainConfig):
     def strain_rate(self) -> float:
         """Engineering axial strain rate [1/s] of the inertial number I."""
         return self.inertial_number * math.sqrt(self.sigma_c / self.density) / self.d50
-
-    def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["prep_friction_deg"] = list(self.prep_friction_deg)
-        return d
-
-    @classmethod
-    def from_dict(cls, d: Mapping) -> "TriaxialConfig":
-        """Build from user values, each checked against the field's schema first."""
-        return cls(**validate_fields(cls, d, what="triaxial parameter"))
 
 
 PRESETS = {
