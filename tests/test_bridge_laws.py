@@ -309,13 +309,15 @@ def test_laws_json_round_trip(tmp_path, paper_fit):
     p = tmp_path / "laws.json"
     paper_fit.write(p)
     data = json.loads(p.read_text())
-    assert data["schema"] == "dembc.laws" and data["schema_version"] == 1
+    assert data["schema"] == "dembc.laws" and data["schema_version"] == 2
     assert set(data) >= {"A", "B", "C", "Rn_crit", "fully_rough", "provenance", "paper"}
     assert data["fully_rough"] == {"u": 0.0, "v": 0.0, "omega": 0.0}
     assert data["paper"]["A"]["params"] == {"a": 0.5} and data["paper"]["C"]["form"] == "inverse"
     for q in "ABC":
         assert set(data[q]) >= {"form", "expression", "params", "stderr", "Rn_range", "r2",
-                                "aic", "n_points", "Rn_crit", "alternatives"}
+                                "aic", "n_points", "Rn_crit", "alternatives", "usable",
+                                "problems"}
+        assert data[q]["usable"] is True and data[q]["problems"] == []      # the verdict
     back = Laws.read(p)
     assert back.to_dict() == data
     for rn in (0.0, 0.01, 0.2, 0.5, 0.74, 0.75, 1.5):
@@ -328,7 +330,11 @@ def _laws_dict():
 
 
 @pytest.mark.parametrize("edit,words", [
-    (lambda d: d.update(schema_version=2), "'schema_version': 2 is newer"),
+    (lambda d: d.update(schema_version=3), "'schema_version': 3 is newer"),
+    (lambda d: d["C"].update(usable="no"), "'C.usable': must be true, false or null"),
+    (lambda d: d["C"].update(usable=False), "'C.problems': a law that is not usable must name"),
+    (lambda d: d["B"].update(problems=["R² = -1 < 0"]), "'B.problems': must be empty unless"),
+    (lambda d: d["A"].update(usable=False, problems="bad"), "'A.problems': must be a list"),
     (lambda d: d.pop("B"), "'B': missing"),
     (lambda d: d["A"].update(form="cubic"), "'A.form': must be one of linear, power"),
     (lambda d: d["C"]["params"].update(p=1.0), "'C.params': must hold exactly c"),

@@ -4,6 +4,10 @@
 :func:`run_layer_case` resolves the material and the laws, builds the wall condition
 (``cosserat.resolve_wall``), shears the layer and writes the result folder (``result.json``,
 ``profiles.csv``, ``fields.xdmf``, ``material.toml``).  Both callers use this one code path.
+
+A law the chosen wall mode applies (:data:`MODE_LAWS`) whose fit verdict is "not usable"
+(``laws.json``, docs/bridge.md "Fit verdict") is refused with one line
+(:class:`UnusableLawError`) unless the case allows it (``allow_unusable``).
 """
 from __future__ import annotations
 
@@ -13,8 +17,8 @@ from dataclasses import asdict, dataclass
 
 from dembc_common.validate import ConfigError
 
-__all__ = ["LayerCase", "run_layer_case", "load_material", "laws_values",
-           "WALL_IMPERFECTION_GAMMA_P", "WALL_IMPERFECTION_D50", "PAPER_LAWS_SOURCE"]
+__all__ = ["LayerCase", "run_layer_case", "load_material", "laws_values", "UnusableLawError",
+           "MODE_LAWS", "WALL_IMPERFECTION_GAMMA_P", "WALL_IMPERFECTION_D50", "PAPER_LAWS_SOURCE"]
 
 #: Fixed wall mode: a pre-softened wall zone (initial plastic shear strain gamma_p0 over the
 #: lowest 4 d50) puts the shear band at the wall as in the DEM; without it the band forms at
@@ -24,6 +28,25 @@ WALL_IMPERFECTION_D50 = 4.0
 PAPER_LAWS_SOURCE = "paper eqs 7-9 (A = 0.5 Rn, B = 1 - Rn, C = 1/Rn)"
 BC_MODES = ("kinematic", "static", "fixed")
 
+#: The laws each wall mode applies (cosserat.interface): kinematic u_w = B U and
+#: omega_w = A u_w/d50; static u_w = B U and m_w = -(d50/C) t_w; fixed u = v = omega = 0.
+MODE_LAWS = {"kinematic": ("A", "B"), "static": ("B", "C"), "fixed": ()}
+
+
+class UnusableLawError(ValueError):
+    """A law the wall mode applies is "not usable" (its fit verdict); one line.  ``summary``
+    is the line without the remedy, ``problems`` maps each refused quantity to its reasons."""
+
+    def __init__(self, source: str, problems: dict):
+        self.source, self.problems = source, dict(problems)
+        qs = list(self.problems)
+        what = (f"law {qs[0]} is" if len(qs) == 1
+                else f"laws {', '.join(qs[:-1])} and {qs[-1]} are")
+        why = "; ".join(("" if len(qs) == 1 else f"{q}: ") + "; ".join(p)
+                        for q, p in self.problems.items())
+        self.summary = f"{source}: {what} not usable ({why})"
+        super().__init__(f"{self.summary}; refit, or pass --allow-unusable-laws to apply it anyway")
+
 
 @dataclass(frozen=True)
 class LayerCase:
@@ -31,7 +54,8 @@ class LayerCase:
     material ("plastic" = sand set S0, "elastic", or a TOML file), layer height H [m], final
     lid displacement [m], normal stress [Pa], element height [m] (None: d50/2), spacing in U
     of the saved fields [m], wall imperfection height [d50] (None: 4 in the fixed mode of a
-    plastic material, else 0), sign of the static wall relation mu = sign (d50/C) t."""
+    plastic material, else 0), sign of the static wall relation mu = sign (d50/C) t, and
+    whether laws whose fit verdict is "not usable" may be applied (default: refused)."""
 
     rn: float
     bc: str = "kinematic"
@@ -44,6 +68,7 @@ class LayerCase:
     save_every: float = 0.5e-3
     wall_imperfection: float | None = None
     couple_sign: float = -1.0
+    allow_unusable: bool = False        #: apply laws whose fit verdict is "not usable"
 
     def __post_init__(self):
         def bad(msg):
@@ -67,6 +92,8 @@ class LayerCase:
             bad(f"--wall-imperfection {self.wall_imperfection:g}: must be >= 0 (height in d50)")
         if self.couple_sign not in (-1.0, 1.0):
             bad(f"--couple-sign {self.couple_sign:g}: must be -1 or 1")
+        if not isinstance(self.allow_unusable, bool):
+            bad(f"allow_unusable {self.allow_unusable!r}: must be true or false")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -85,11 +112,18 @@ def load_material(spec: str):
     return Material.from_toml(spec)
 
 
-def laws_values(path, rn: float):
+def laws_values(path, rn: float, bc: str | None = None, *, allow_unusable: bool = False,
+                note=None):
     """The laws at R_n as plain numbers: ``(evaluated {Rn, A, B, C, regime}, source,
-    R_crit, in_range)``; ``path`` None: the paper's eqs 7-9."""
+    R_crit, in_range)``; ``path`` None: the paper's eqs 7-9.
+
+    With a wall mode ``bc``: the laws that mode applies (:data:`MODE_LAWS`; "fixed" where
+    R_n is fully rough) must not be "not usable", else :class:`UnusableLawError` (one line)
+    unless ``allow_unusable``, which applies them with a note.  ``note(text)`` also hears of
+    laws without a verdict (a version-1 laws.json: unchecked, applied)."""
     from .laws import Laws
 
+    note = note or (lambda text: None)
     if path is None:
         laws, source = Laws.paper(), PAPER_LAWS_SOURCE
     else:
@@ -98,6 +132,20 @@ def laws_values(path, rn: float):
         laws, source = Laws.read(path), os.path.abspath(path)
     ev = laws.evaluate(rn)
     in_range = ev.get("regime") != "interface" or bool(laws.in_range(rn))
+    if bc is not None:
+        if bc not in MODE_LAWS:
+            raise ConfigError(f"--bc {bc!r}: valid: {', '.join(BC_MODES)}")
+        applied = MODE_LAWS["fixed" if ev["regime"] == "fully_rough" else bc]
+        bad = {law.quantity: law.problems for law in laws.unusable(applied)}
+        if bad and not allow_unusable:
+            raise UnusableLawError(os.fspath(path), bad)
+        if bad:
+            note(f"{UnusableLawError(os.fspath(path), bad).summary}: applied anyway "
+                 "(--allow-unusable-laws)")
+        unchecked = [q for q in applied if laws.law(q).usable is None]
+        if unchecked:
+            note(f"{os.fspath(path)}: law(s) {', '.join(unchecked)} carry no fit verdict "
+                 "(a version-1 laws.json): unchecked, applied")
     return ev, source, float(laws.Rn_crit), in_range
 
 
@@ -120,7 +168,9 @@ def _progress(case: LayerCase, mode: str):
 def run_layer_case(case: LayerCase, out, *, progress: bool = False, note=None):
     """Shear the layer of ``case`` into the folder ``out``.
 
-    ``note(text)`` receives the one-line notes (fixed mode forced, extrapolated laws).
+    ``note(text)`` receives the one-line notes (fixed mode forced, extrapolated laws, laws
+    applied although not usable or without a verdict).  A law the wall mode applies that is
+    not usable raises :class:`UnusableLawError` unless ``case.allow_unusable``.
     Returns ``(status, result, mode)``: status "converged" or "not_converged" (the last
     converged state is written and ``result["status"]`` says so), mode the wall mode applied.  Invalid input raises ValueError /
     FileNotFoundError before anything is written."""
@@ -130,7 +180,8 @@ def run_layer_case(case: LayerCase, out, *, progress: bool = False, note=None):
 
     note = note or (lambda text: None)
     mat = load_material(case.material)
-    ev, source, rn_crit, in_range = laws_values(case.laws, case.rn)
+    ev, source, rn_crit, in_range = laws_values(case.laws, case.rn, case.bc,
+                                                allow_unusable=case.allow_unusable, note=note)
     wall = resolve_wall(case.bc, case.rn, A=ev["A"], B=ev["B"], C=ev["C"], regime=ev["regime"],
                         d50=mat.d50, Rn_crit=rn_crit, couple_sign=case.couple_sign)
     for text in wall.notes:
@@ -150,7 +201,8 @@ def run_layer_case(case: LayerCase, out, *, progress: bool = False, note=None):
     os.makedirs(out, exist_ok=True)
     mat.to_toml(os.path.join(out, "material.toml"))
     bar, callback = _progress(case, wall.mode) if progress else (None, None)
-    extra = {"laws": {"source": source, "Rn_crit": rn_crit, "evaluated": ev, "in_range": in_range},
+    extra = {"laws": {"source": source, "Rn_crit": rn_crit, "evaluated": ev, "in_range": in_range,
+                      "allow_unusable": case.allow_unusable},
              "imperfection": {"gamma0": cfg.gamma0, "gamma0_zone": list(cfg.gamma0_zone),
                               "height_d50": nimp}}
     try:

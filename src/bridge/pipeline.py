@@ -7,8 +7,10 @@
     OUT/laws_<model>.json        the laws A, B, C fitted from that model's finished runs
     OUT/fit_<model>.txt          the fit table (``dembc fit``'s text)
     OUT/fit_<model>.json         the fit record: runs used, runs left out (stats.json
-                                 contract), outcome; when the fit fails there is no laws
-                                 file, the FE uses the paper's eqs 7-9 and the report says so
+                                 contract), outcome, the verdict of each law; when the fit
+                                 fails there is no laws file, the FE uses the paper's eqs 7-9
+                                 and the report says so; a law that is fitted but not usable
+                                 is not replaced: the FE cases whose mode applies it fail
     OUT/fe/<model>_rn<R_n>_<mode>/  the Cosserat layer (``dembc layer``'s folder) per R_n and
                                  wall mode: fixed for R_n >= R_crit, else kinematic (and/or
                                  static, ``fe_bc``)
@@ -49,7 +51,7 @@ from dembc_common.files import atomic_write_json, read_json, sha256
 
 from .cases import (Case, case_name, case_threads, cases, check_case_config, parse_dem_name,
                     parse_fe_name, recorded_threads, run_cases)
-from .fe import LayerCase, run_layer_case
+from .fe import LayerCase, UnusableLawError, run_layer_case
 
 __all__ = ["Settings", "make_settings", "run_pipeline", "Summary", "StageLog", "DEFAULTS",
            "PAPER_RN", "MODELS", "FE_BC", "check_and_record_settings", "run_dem", "fit_model",
@@ -345,11 +347,22 @@ def _fit_up_to_date(s: Settings, model: str, stats: list[Path]) -> dict | None:
             return None
     except (OSError, KeyError, TypeError, json.JSONDecodeError):
         return None
-    if rec.get("status") == "fitted" and not laws_path(s, model).exists():
+    if rec.get("status") == "fitted" and not _laws_current(laws_path(s, model)):
         return None
     if _mtime(rec_p) < max(_mtime(p) for p in stats):
         return None
     return rec
+
+
+def _laws_current(path: Path) -> bool:
+    """The laws file exists in the current schema version (an older one has no fit verdict,
+    so the fit is redone to give it one)."""
+    from .laws.model import SCHEMA_VERSION
+
+    try:
+        return read_json(path).get("schema_version") == SCHEMA_VERSION
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def fit_model(s: Settings, model: str, log=print) -> tuple[str, str | None]:
@@ -359,6 +372,8 @@ def fit_model(s: Settings, model: str, log=print) -> tuple[str, str | None]:
     record ``fit_<model>.json`` lists the runs, the left-out ones and the outcome; the fit
     table goes to ``fit_<model>.txt``.  status: "skipped" (up to date), "ran", "failed"
     (no laws file: the paper's eqs 7-9 are used downstream) or "none" (no finished runs).
+    The verdict of each law (usable, or the problems) is logged and recorded; a law that is
+    not usable is written marked, and the FE cases whose mode applies it fail (no fallback).
     """
     from dembc_common.files import atomic_write_text
 
@@ -375,6 +390,10 @@ def fit_model(s: Settings, model: str, log=print) -> tuple[str, str | None]:
         if rec.get("status") == "fitted":
             log(f"fit  {model}: laws_{model}.json up to date ({len(rec.get('used', []))} runs), "
                 "skipped")
+            from .laws import Laws, verdict_lines
+
+            for line in verdict_lines(Laws.read(good)):
+                log(f"fit  {model}: {line}")
             return "skipped", None
         log(f"fit  {model}: failed before on the same runs ({rec.get('error')}); the paper's "
             "eqs 7-9 are used, skipped")
@@ -413,9 +432,14 @@ def fit_model(s: Settings, model: str, log=print) -> tuple[str, str | None]:
             f"  {e['path']}: {e['error']}" for e in excluded)
     atomic_write_text(s.root / f"fit_{model}.txt", text + "\n")
     laws.write(good)
-    _write_json(rec_p, {**record, "status": "fitted", "error": None, "laws": good.name})
+    verdict = {q: {"usable": laws.law(q).usable, "problems": list(laws.law(q).problems)}
+               for q in L.QUANTITIES}
+    _write_json(rec_p, {**record, "status": "fitted", "error": None, "laws": good.name,
+                        "verdict": verdict})
     log(f"fit  {model}: {len(runs)} runs -> laws_{model}.json ({laws.A.expression}, "
         f"{laws.B.expression}, {laws.C.expression})")
+    for line in L.verdict_lines(laws):
+        log(f"fit  {model}: {line}")
     return "ran", None
 
 
@@ -505,9 +529,14 @@ def run_fe_case(case: FECase) -> tuple[str, str | None]:
                 note=lambda text: print(f"dembc layer: note: {text}", file=logf, flush=True))
         except Exception as exc:  # noqa: BLE001 - reported per case, the pipeline goes on
             msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            if not isinstance(exc, (ValueError, OSError)):
+            if isinstance(exc, UnusableLawError):         # refused, not replaced by eqs 7-9
+                msg = (f"{exc.summary}; not applied (refit from more runs, or run dembc layer "
+                       "--allow-unusable-laws)")
+            elif not isinstance(exc, (ValueError, OSError)):
                 msg = f"{type(exc).__name__}: {msg}"
-            err_file.write_text(traceback.format_exc())
+            # a refused law is a verdict, not a crash: its one line is the whole error.txt
+            err_file.write_text(f"{msg}\n" if isinstance(exc, UnusableLawError)
+                                else traceback.format_exc())
             return "failed", msg
     if err_file.exists():
         err_file.unlink()

@@ -11,6 +11,14 @@ Forms: A linear|power, B linear|power|hill, C inverse|power; a domain "interface
 (runs with R_n < --rn-crit, the default) or "all".  The paper's forms are written
 as the laws unless --form picks another, e.g. --form B=hill:all.  AIC compares
 forms fitted to the same points (same domain).
+
+Each law gets a verdict, printed under the table and stored in laws.json ("usable",
+"problems"; docs/bridge.md, "Fit verdict"): not usable when R² < 0, when its form is
+rejected by AICc (an alternative on the same points more than 2 lower), with too few
+points, or (C) when c <= 0 or points with C <= 0 were left out.  A law that is not usable
+is still written, marked: dembc layer refuses it unless --allow-unusable-laws.  Exit
+status 0; with --strict 1 when any law is not usable (laws.json is written first, so the
+verdict can be read), 2 for invalid input (nothing written).
 """
 from __future__ import annotations
 
@@ -34,6 +42,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--form", action="append", default=[], metavar="Q=FORM[:DOMAIN]",
                         help="primary form of a law, e.g. B=hill:all or C=power "
                              "(repeat or comma-separate; default: the paper's forms)")
+    parser.add_argument("--strict", action="store_true",
+                        help="exit 1 when any law is not usable (laws.json is still written, "
+                             "marked)")
 
 
 def parse_forms(items) -> dict:
@@ -84,6 +95,15 @@ def run(args) -> int:
     print(L.fit_table(laws, points, title, labels))
     laws.write(out)                 # validated and serialised before anything is written
     print(f"wrote {out}")
+    bad = [law.quantity for law in laws.unusable()]
+    if not bad:
+        return 0
+    what = f"law{'s' if len(bad) > 1 else ''} {', '.join(bad)} not usable (verdict above)"
+    if args.strict:
+        print(f"dembc fit: error: {what}; {out} written, marked (--strict)", file=sys.stderr)
+        return 1
+    print(f"dembc fit: note: {what}: dembc layer refuses {'them' if len(bad) > 1 else 'it'} "
+          "unless --allow-unusable-laws", file=sys.stderr)
     return 0
 
 if __name__ == "__main__":  # pragma: no cover

@@ -15,6 +15,9 @@ residual asin(tan 32 deg), Rowe dilatancy), "elastic", or a TOML file of Materia
 --wall-imperfection d50, default 4) puts the band at the wall as in the DEM; 0 disables it.
 
 Writes OUT/result.json, profiles.csv, fields.xdmf (+ fields_final.vtu) and material.toml.
+A law the mode applies (kinematic: A, B; static: B, C; fixed: none) whose fit verdict in
+laws.json is "not usable" (docs/bridge.md, "Fit verdict") is refused (exit 2) unless
+--allow-unusable-laws.
 Exit status 2 for invalid input, 1 when the solver cannot converge (the last converged state
 is written, result.json status "not_converged").
 """
@@ -51,6 +54,8 @@ def add_arguments(parser) -> None:
                              "default 4 in the fixed mode, 0 otherwise")
     parser.add_argument("--couple-sign", type=float, default=-1.0, choices=(-1.0, 1.0),
                         help="sign of the static wall relation mu = sign*(d50/C)*t (default -1)")
+    parser.add_argument("--allow-unusable-laws", action="store_true",
+                        help="apply laws whose fit verdict is 'not usable' (default: refused)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder")
 
@@ -61,7 +66,7 @@ def case_from_args(args):
     return LayerCase(rn=args.rn, bc=args.bc, laws=args.laws, material=args.material,
                      height=args.height, u_max=args.u_max, sigma_n=args.sigma_n, h=args.h,
                      save_every=args.save_every or 0.0, wall_imperfection=args.wall_imperfection,
-                     couple_sign=args.couple_sign)
+                     couple_sign=args.couple_sign, allow_unusable=args.allow_unusable_laws)
 
 
 def run(args) -> int:

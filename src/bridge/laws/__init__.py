@@ -18,21 +18,26 @@ e.g. the paper's "hyperbolic in 0 <= R_n <= 2" description of B).  Weights: the
 per-run standard errors ``<q>_err`` with ``absolute_sigma=True`` when every run has
 them; otherwise A and B are weighted uniformly and C relatively (sigma ~ C, since C
 spans decades), and the standard errors are scaled by the residual scatter.
-AIC (and AICc) compare forms fitted to the same points.
+AIC (and AICc) compare forms fitted to the same points.  Each fitted law carries a verdict
+(:mod:`~bridge.laws.verdict`: ``usable``, ``problems``): R² < 0, a form rejected by AICc, too
+few points, a C that is not positive; the FE refuses a law that is not usable.
 
 
 Modules: :mod:`~bridge.laws.forms` (the forms), :mod:`~bridge.laws.model` (one law, the set,
-``laws.json``), :mod:`~bridge.laws.fit` (fitting), :mod:`~bridge.laws.table` (the fit table text).
+``laws.json``), :mod:`~bridge.laws.fit` (fitting), :mod:`~bridge.laws.verdict` (the fit
+verdict), :mod:`~bridge.laws.table` (the fit table text).
 """
 from .fit import (Points, check_forms, fit_law, fit_laws, fit_paper, fit_points, fit_quantity,
                   paper_points, points_from_stats)
 from .forms import (DEFAULT_CANDIDATES, DOMAINS, FORMS, FULLY_ROUGH, PAPER_FORMS, QUANTITIES,
                     RN_CRIT, Form, LawsError, get_form)
 from .model import SCHEMA, SCHEMA_VERSION, Law, Laws, dumps_evaluation
-from .table import fit_table, format_laws, format_points
+from .table import fit_table, format_laws, format_points, verdict_lines
+from .verdict import DELTA_AIC_MAX, R2_MIN, judge
 
 __all__ = ["Points", "check_forms", "fit_law", "fit_laws", "fit_paper", "fit_points",
            "fit_quantity", "paper_points", "points_from_stats", "DEFAULT_CANDIDATES", "DOMAINS",
            "FORMS", "FULLY_ROUGH", "PAPER_FORMS", "QUANTITIES", "RN_CRIT", "Form", "LawsError",
            "get_form", "SCHEMA", "SCHEMA_VERSION", "Law", "Laws", "dumps_evaluation",
-           "fit_table", "format_laws", "format_points"]
+           "fit_table", "format_laws", "format_points", "verdict_lines", "DELTA_AIC_MAX",
+           "R2_MIN", "judge"]

@@ -12,6 +12,7 @@ import numpy as np
 from .. import reference
 from .forms import DEFAULT_CANDIDATES, DOMAINS, QUANTITIES, RN_CRIT, LawsError, get_form
 from .model import Law, Laws
+from .verdict import with_verdict
 
 __all__ = ["Points", "fit_law", "fit_quantity", "check_forms", "fit_points",
            "points_from_stats", "fit_laws", "paper_points", "fit_paper"]
@@ -132,7 +133,8 @@ def fit_quantity(points: Points, candidates: Sequence[tuple[str, str]],
     """Fit the first (form, domain) as the primary law, the rest as alternatives.
 
     The primary fit must succeed; an alternative that cannot be fitted (too few
-    points, ...) is listed in ``skipped`` with the reason.
+    points, ...) is listed in ``skipped`` with the reason.  The primary carries its
+    verdict (:func:`bridge.laws.verdict.judge`): ``usable`` and the ``problems``.
     """
     (form, domain), rest = candidates[0], candidates[1:]
     primary = fit_law(points, form, domain, Rn_crit)
@@ -142,7 +144,7 @@ def fit_quantity(points: Points, candidates: Sequence[tuple[str, str]],
             alts.append(fit_law(points, f, d, Rn_crit))
         except LawsError as exc:
             skipped.append({"form": f, "domain": d, "reason": str(exc)})
-    return replace(primary, alternatives=tuple(alts), skipped=tuple(skipped))
+    return with_verdict(replace(primary, alternatives=tuple(alts), skipped=tuple(skipped)))
 
 
 def check_forms(forms: Mapping[str, str]) -> None:

@@ -19,7 +19,9 @@ from .forms import DOMAINS, FORMS, FULLY_ROUGH, QUANTITIES, RN_CRIT, Form, LawsE
 __all__ = ["SCHEMA", "SCHEMA_VERSION", "Law", "Laws", "dumps_evaluation"]
 
 SCHEMA = "dembc.laws"
-SCHEMA_VERSION = 1
+#: 2: each law carries its fit verdict ("usable", "problems"); version-1 files are read, their
+#: laws unchecked (usable None).
+SCHEMA_VERSION = 2
 
 
 # ---- one fitted law ---------------------------------------------------------------
@@ -43,6 +45,13 @@ class Law:
     alternatives: tuple = ()            #: other Laws fitted to compare (no nesting)
     skipped: tuple = ()                 #: ({"form", "domain", "reason"}, ...) not fitted
     excluded: tuple = ()                #: ({"Rn", "value", "reason"}, ...) points left out
+    usable: bool | None = None          #: the fit verdict (laws.verdict); None = unchecked
+    problems: tuple = ()                #: one-line reasons why it is not usable
+
+    @property
+    def verdict(self) -> str:
+        """"usable", "not usable" or "unchecked" (no verdict: a version-1 laws.json)."""
+        return "unchecked" if self.usable is None else ("usable" if self.usable else "not usable")
 
     @property
     def spec(self) -> Form:
@@ -81,6 +90,9 @@ class Law:
             d["skipped"] = [dict(s) for s in self.skipped]
         if self.excluded:
             d["excluded"] = [dict(s) for s in self.excluded]
+        if self.usable is not None:             # unchecked: no verdict written
+            d["usable"] = self.usable
+            d["problems"] = list(self.problems)
         return d
 
 
@@ -107,6 +119,10 @@ class Laws:
 
     def law(self, quantity: str) -> Law:
         return {"A": self.A, "B": self.B, "C": self.C}[quantity]
+
+    def unusable(self, quantities=QUANTITIES) -> list[Law]:
+        """The laws among ``quantities`` whose verdict is "not usable"."""
+        return [self.law(q) for q in quantities if self.law(q).usable is False]
 
     def regime(self, Rn: float) -> str:
         """"fully_rough" for R_n >= Rn_crit, else "interface"."""
@@ -138,7 +154,7 @@ class Laws:
         how = "published equation (not fitted)"
         rng = (0.0, reference.RN_CRIT)
         mk = lambda q, f, p: Law(q, f, p, {k: None for k in p}, rng, "interface",
-                                 reference.RN_CRIT, sigma=how)
+                                 reference.RN_CRIT, sigma=how, usable=True)
         return cls(A=mk("A", "linear", {"a": reference.EQ7_A_SLOPE}),
                    B=mk("B", "linear", {"b": reference.EQ8_B_SLOPE}),
                    C=mk("C", "inverse", {"c": reference.EQ9_C_COEFF}),
@@ -227,6 +243,7 @@ def _parse_law(d: Any, q: str, where: str, source: str, Rn_crit: float,
     if isinstance(n, bool) or not isinstance(n, int) or n < 0:
         raise _lfail(source, f"{where}.n_points", f"must be an integer >= 0, got {n!r}")
     cov = d.get("cov")
+    usable, problems = _parse_verdict(d, where, source)
     alts = ()
     if nested and d.get("alternatives") is not None:
         if not isinstance(d["alternatives"], list):
@@ -240,7 +257,23 @@ def _parse_law(d: Any, q: str, where: str, source: str, Rn_crit: float,
                chi2_dof=_opt_num(d, "chi2_dof", where, source), sigma=str(d.get("sigma", "")),
                cov=None if cov is None else tuple(tuple(float(c) for c in r) for r in cov),
                alternatives=alts, skipped=tuple(d.get("skipped", ())),
-               excluded=tuple(d.get("excluded", ())))
+               excluded=tuple(d.get("excluded", ())), usable=usable, problems=problems)
+
+
+def _parse_verdict(d: Mapping, where: str, source: str) -> tuple[bool | None, tuple]:
+    """``usable`` (true, false; missing or null = unchecked) and ``problems`` (strings): a
+    law that is not usable names at least one problem, a usable one none."""
+    usable, problems = d.get("usable"), d.get("problems", [])
+    if usable is not None and not isinstance(usable, bool):
+        raise _lfail(source, f"{where}.usable", f"must be true, false or null; got {usable!r}")
+    if not isinstance(problems, list) or not all(isinstance(p, str) for p in problems):
+        raise _lfail(source, f"{where}.problems", f"must be a list of strings; got {problems!r}")
+    if usable is False and not problems:
+        raise _lfail(source, f"{where}.problems", "a law that is not usable must name a problem")
+    if usable is not False and problems:
+        raise _lfail(source, f"{where}.problems", f"must be empty unless usable is false; got "
+                     f"{problems!r}")
+    return usable, tuple(problems)
 
 
 def _parse_laws(data: Any, source: str) -> Laws:

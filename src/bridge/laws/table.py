@@ -1,5 +1,6 @@
 """The fit table text of ``dembc fit`` (and ``OUT/fit_<model>.txt``): each fitted form with its
-coefficients, R², AIC against the alternatives, beside the paper's eqs 7-9 and Table 3."""
+coefficients, R², AIC against the alternatives, beside the paper's eqs 7-9 and Table 3, and the
+verdict of each law (:mod:`bridge.laws.verdict`)."""
 from __future__ import annotations
 
 import math
@@ -7,7 +8,7 @@ import math
 from .. import reference
 from .model import Laws
 
-__all__ = ["format_laws", "format_points", "fit_table"]
+__all__ = ["format_laws", "format_points", "fit_table", "verdict_lines"]
 
 _EQ = {"A": "eq 7", "B": "eq 8", "C": "eq 9"}
 
@@ -32,7 +33,7 @@ def format_laws(laws) -> str:
     """The law table: each fitted form beside the paper's equation."""
     paper = Laws.paper()
     head = (f"{'law':<4} {'form':<20} {'expression':<30} {'coefficients ± s.e.':<38} "
-            f"{'R²':>6} {'AIC':>8} {'ΔAIC':>6} {'n':>3}  R_n range")
+            f"{'R²':>6} {'AIC':>8} {'ΔAIC':>6} {'AICc':>8} {'n':>3}  R_n range")
     lines = [head, "-" * len(head)]
     for q in ("A", "B", "C"):
         law = laws.law(q)
@@ -49,7 +50,7 @@ def format_laws(laws) -> str:
             lines.append(f"{q if i == 0 else '':<4} {name:<20} {f.expression:<30} "
                          f"{_coeffs(f):<38} {_num(f.r2, '{:.3f}'):>6} "
                          f"{_num(f.aic, '{:.1f}'):>8} {_num(daic, '{:.1f}'):>6} "
-                         f"{f.n_points:>3}  [{f.Rn_range[0]:g}, {f.Rn_range[1]:g}]")
+                         f"{_num(f.aicc, '{:.1f}'):>8} {f.n_points:>3}  [{f.Rn_range[0]:g}, {f.Rn_range[1]:g}]")
         for s in law.skipped:
             lines.append(f"{'':<4} {s['form'] + ' [' + s['domain'] + ']':<20} not fitted: "
                          f"{s['reason']}")
@@ -64,11 +65,30 @@ def format_laws(laws) -> str:
         lines.append(f"{'':<4} {_EQ[q] + ' (paper)':<20} {p.expression:<30} {note}")
     lines.append(f"* = written as the law.  R_n >= {laws.Rn_crit:g}: fully rough, "
                  f"omega = u = v = 0.  ΔAIC: against the best fit to the same points.")
+    lines.append("AICc: AIC corrected for small n, what the verdict compares ('-': undefined, "
+                 "n <= K + 1 points for K parameters and scale).")
     lines += [f"weights {q}: {laws.law(q).sigma}" for q in ("A", "B", "C")]
     for q in ("A", "B", "C"):
         for e in laws.law(q).excluded:
             lines.append(f"excluded from {q}: R_n = {e['Rn']:g}, {q} = {e['value']:.4g} ({e['reason']})")
+    lines += ["verdict (docs/bridge.md, 'Fit verdict'; the FE refuses a law that is not usable):",
+              *(f"  {line}" for line in verdict_lines(laws))]
     return "\n".join(lines)
+
+
+def verdict_lines(laws) -> list[str]:
+    """One line per law: "A: usable", "C: NOT USABLE: <problem>; <problem>", or
+    "B: unchecked (...)" for a law read from a laws.json without verdicts."""
+    out = []
+    for q in ("A", "B", "C"):
+        law = laws.law(q)
+        if law.usable is None:
+            out.append(f"{q}: unchecked (no fit verdict: a version-1 laws.json)")
+        elif law.usable:
+            out.append(f"{q}: usable")
+        else:
+            out.append(f"{q}: NOT USABLE: " + "; ".join(law.problems))
+    return out
 
 
 def format_points(laws, points, labels=None) -> str:
