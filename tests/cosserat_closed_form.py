@@ -78,3 +78,47 @@ def static_layer(G, Gc, H, l, U, B, C, d50):
     """Static wall (note §6a'): u(H)=U, omega(H)=0, u(0)=B U, m_y(0) = -(d50/C) tau."""
     return ElasticLayer(G, Gc, H, l).solve([("u", H, U), ("omega", H, 0.0), ("u", 0.0, B * U),
                                             ("static", -d50 / C)])
+
+
+# ---------------------------------------------------------------------- frictional wall (issue 18)
+def kinematic_wall_coefficients(G, Gc, H, l, couple_free=False):
+    """Linear layer response ``tau = c_u (U - u_0) + c_w omega_0`` [Pa/m, Pa/rad] for u(H) = U,
+    u(0) = u_0 and omega(0) = omega_0 (rough lid omega(H) = 0).
+
+    Translation invariance makes tau depend on U - u_0 only.  The rigid wall (omega_0 = 0) has
+    ``c_u = G_eff / H`` with the effective shear modulus of the Cosserat layer
+    ``G_eff = G H / (H - alpha tanh(k H / 2))`` (:func:`symmetric_tau`; the rotation boundary
+    layers stiffen it, G_eff -> G for l/H -> 0).  ``couple_free=True``: m_y(0) = m_y(H) = 0
+    instead of the omega conditions; the solution is the homogeneous shear (omega = tau/2G,
+    m_y = 0), ``c_u = G / H`` and ``c_w = 0``.
+    """
+    if couple_free:
+        return G / H, 0.0
+    lay = ElasticLayer(G, Gc, H, l)
+    c_u = lay.solve([("u", 0.0, 0.0), ("u", H, 1.0), ("omega", 0.0, 0.0), ("omega", H, 0.0)]).tau
+    c_w = lay.solve([("u", 0.0, 0.0), ("u", H, 0.0), ("omega", 0.0, 1.0), ("omega", H, 0.0)]).tau
+    return float(c_u), float(c_w)
+
+
+def frictional_wall(c_u, c_w, U, *, B, a, k_w, tau_max):
+    """Elastic layer on a frictional wall under monotonic shear to U (docs/cosserat.md §5.1).
+
+    Layer: ``tau = c_u (U - u_s) + c_w a u_s`` (wall rotation omega_w = a u_s from the actual
+    slip u_s); wall: spring ``tau = k_w (u_s - B U - g_p)`` capped at ``|tau| = tau_max``.
+    Stick (g_p = 0): ``tau = U (c_u (1 - B) + c_w a B) / (1 + (c_u - c_w a) / k_w)``, linear in U
+    up to ``U* = tau_max (1 + (c_u - c_w a)/k_w) / (c_u (1 - B) + c_w a B)``; slip (U > U*):
+    ``tau = tau_max`` and ``u_s = (c_u U - tau_max) / (c_u - c_w a)``.  Rigid wall (B = a = 0):
+    ``U* = tau_max (H / G_eff + 1 / k_w)``.  Returns ``(tau, u_s, state)``; the lid force per
+    unit strip width is tau.
+    """
+    s = c_u - c_w * a
+    tau = U * (c_u * (1.0 - B) + c_w * a * B) / (1.0 + s / k_w)
+    if abs(tau) <= tau_max:
+        return tau, B * U + tau / k_w, "stick"
+    tau = math.copysign(tau_max, tau)
+    return tau, (c_u * U - tau) / s, "slip"
+
+
+def stick_slip_transition(c_u, c_w, *, B, a, k_w, tau_max):
+    """U* of :func:`frictional_wall` (the box displacement at which the wall starts to slip)."""
+    return tau_max * (1.0 + (c_u - c_w * a) / k_w) / (c_u * (1.0 - B) + c_w * a * B)

@@ -54,8 +54,10 @@ class LayerCase:
     material ("plastic" = sand set S0, "elastic", or a TOML file), layer height H [m], final
     lid displacement [m], normal stress [Pa], element height [m] (None: d50/2), spacing in U
     of the saved fields [m], wall imperfection height [d50] (None: 4 in the fixed mode of a
-    plastic material, else 0), sign of the static wall relation mu = sign (d50/C) t, and
-    whether laws whose fit verdict is "not usable" may be applied (default: refused)."""
+    plastic material, else 0), sign of the static wall relation mu = sign (d50/C) t,
+    whether laws whose fit verdict is "not usable" may be applied (default: refused), and the
+    wall friction angle phi_w [deg] of the Coulomb limit |tau| <= sigma_n tan phi_w at the
+    wall (None: no limit; not applied in the fixed mode; docs/cosserat.md §5.1)."""
 
     rn: float
     bc: str = "kinematic"
@@ -69,6 +71,7 @@ class LayerCase:
     wall_imperfection: float | None = None
     couple_sign: float = -1.0
     allow_unusable: bool = False        #: apply laws whose fit verdict is "not usable"
+    phi_w_deg: float | None = None      #: wall friction limit [deg] (None: none)
 
     def __post_init__(self):
         def bad(msg):
@@ -94,9 +97,17 @@ class LayerCase:
             bad(f"--couple-sign {self.couple_sign:g}: must be -1 or 1")
         if not isinstance(self.allow_unusable, bool):
             bad(f"allow_unusable {self.allow_unusable!r}: must be true or false")
+        if self.phi_w_deg is not None and not (
+                isinstance(self.phi_w_deg, (int, float)) and math.isfinite(self.phi_w_deg)
+                and 0 <= self.phi_w_deg < 90):
+            bad(f"--phi-w {self.phi_w_deg}: the wall friction angle must be in [0, 90) deg")
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The fields; ``phi_w_deg`` only when set (earlier pipeline stamps still match)."""
+        d = asdict(self)
+        if d["phi_w_deg"] is None:
+            del d["phi_w_deg"]
+        return d
 
 
 def load_material(spec: str):
@@ -183,7 +194,8 @@ def run_layer_case(case: LayerCase, out, *, progress: bool = False, note=None):
     ev, source, rn_crit, in_range = laws_values(case.laws, case.rn, case.bc,
                                                 allow_unusable=case.allow_unusable, note=note)
     wall = resolve_wall(case.bc, case.rn, A=ev["A"], B=ev["B"], C=ev["C"], regime=ev["regime"],
-                        d50=mat.d50, Rn_crit=rn_crit, couple_sign=case.couple_sign)
+                        d50=mat.d50, Rn_crit=rn_crit, couple_sign=case.couple_sign,
+                        phi_w_deg=case.phi_w_deg)
     for text in wall.notes:
         note(text)
     if not in_range:

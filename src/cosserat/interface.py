@@ -17,6 +17,11 @@ Three wall modes (CLI ``--bc``):
                macro-rotation); ``omega_w`` is free.  ``C = inf`` (``R_n = 0``) or ``R_n < R_min``
                gives the couple-free wall ``c' = 0``.
 
+Optional Coulomb limit (all wall modes but ``fixed``): ``tan_phi_w`` (or ``phi_w_deg``) caps the
+wall shear stress at ``|tau| <= sigma_n tan(phi_w)``.  Below it the wall follows the law (stick);
+at it the wall slips further than ``B U`` (docs/cosserat.md §5.1).  The kinematic rotation keeps
+``omega_w = A u_w / d50`` with the *actual* slip u_w, the static wall keeps ``mu = c' t``.
+
 The mode is resolved once per run: ``fixed`` when the law's regime is fully rough (``R_n >=
 R_crit``), otherwise the user's choice.
 """
@@ -58,6 +63,7 @@ class WallLaws:
     B: Law = _paper_B
     C: Law = _paper_C
     Rn_crit: float = 0.75
+    tan_phi_w: Law | None = None          #: wall friction limit (None: no limit)
     source: str = "paper eqs 7-9 (A = 0.5 Rn, B = 1 - Rn, C = 1/Rn)"
 
     @classmethod
@@ -66,10 +72,12 @@ class WallLaws:
         return cls()
 
     def evaluate(self, Rn: float) -> dict:
-        """``{"Rn", "A", "B", "C", "regime"}`` at R_n (regime ``interface`` | ``fully_rough``)."""
+        """``{"Rn", "A", "B", "C", "tan_phi_w", "regime"}`` at R_n (regime ``interface`` |
+        ``fully_rough``; tan_phi_w None without a friction limit)."""
         Rn = _check_rn(Rn)
         ev = lambda f: float(f(Rn)) if callable(f) else float(f)  # noqa: E731
         return {"Rn": Rn, "A": ev(self.A), "B": ev(self.B), "C": ev(self.C),
+                "tan_phi_w": None if self.tan_phi_w is None else ev(self.tan_phi_w),
                 "regime": "fully_rough" if Rn >= self.Rn_crit else "interface"}
 
 
@@ -89,7 +97,8 @@ class WallCondition:
 
     ``mode`` is the mode applied, ``requested`` the user's choice; ``A, B, C`` the law values at
     ``Rn`` (for ``fixed`` the applied values are u = omega = 0); ``d50`` [m] the grain size
-    of the ratios; ``c_prime`` [m] the static couple coefficient (``mu = c_prime * t``).
+    of the ratios; ``c_prime`` [m] the static couple coefficient (``mu = c_prime * t``);
+    ``tan_phi_w`` the wall friction limit ``|tau| <= sigma_n tan_phi_w`` (None: none).
     """
 
     mode: str
@@ -103,6 +112,7 @@ class WallCondition:
     couple_sign: float = -1.0
     Rn_min: float = 0.01
     notes: tuple = field(default_factory=tuple)
+    tan_phi_w: float | None = None
 
     @property
     def c_prime(self) -> float:
@@ -116,8 +126,10 @@ class WallCondition:
         if self.mode == "fixed":
             return WallBC(ux_coef=0.0, omega="fixed", omega_coef=0.0)
         if self.mode == "kinematic":
-            return WallBC(ux_coef=self.B, omega="fixed", omega_coef=self.A * self.B / self.d50)
-        return WallBC(ux_coef=self.B, omega="static", c_prime=self.c_prime)
+            return WallBC(ux_coef=self.B, omega="fixed", omega_coef=self.A * self.B / self.d50,
+                          tan_phi_w=self.tan_phi_w,
+                          omega_slip_coef=None if self.tan_phi_w is None else self.A / self.d50)
+        return WallBC(ux_coef=self.B, omega="static", c_prime=self.c_prime, tan_phi_w=self.tan_phi_w)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -127,6 +139,13 @@ class WallCondition:
         d["applied"] = {"fixed": "u = v = omega = 0",
                         "kinematic": "u_w = B U, omega_w = A u_w / d50",
                         "static": "u_w = B U, mu = couple_sign (d50/C) t"}[self.mode]
+        if self.tan_phi_w is not None:
+            d["phi_w_deg"] = math.degrees(math.atan(self.tan_phi_w))
+            d["applied"] += (" while |tau| < sigma_n tan_phi_w (stick); slip with |tau| = "
+                             "sigma_n tan_phi_w at the limit (omega_w from the actual slip)"
+                             if self.mode == "kinematic" else
+                             " while |tau| < sigma_n tan_phi_w (stick); slip with |tau| = "
+                             "sigma_n tan_phi_w at the limit")
         d["sign_convention"] = SIGN_CONVENTION
         return d
 
@@ -134,23 +153,29 @@ class WallCondition:
 def resolve_wall(bc: str, Rn: float, *, A: float | None = None, B: float | None = None,
                  C: float | None = None, laws: WallLaws | None = None, regime: str | None = None,
                  d50: float = 0.5e-3, Rn_crit: float = 0.75, couple_sign: float = -1.0,
-                 Rn_min: float = 0.01) -> WallCondition:
+                 Rn_min: float = 0.01, tan_phi_w: float | None = None,
+                 phi_w_deg: float | None = None) -> WallCondition:
     """Resolve the wall mode and check the law values.
 
     Give the law values either as numbers (``A``, ``B``, ``C``, optionally ``regime``) or as a
     :class:`WallLaws` (``laws``; default: the paper's eqs 7–9).  ``R_n >= R_crit`` (or
     ``regime == "fully_rough"``) gives the ``fixed`` mode whatever ``bc`` asks for.
+    The wall friction limit comes from ``tan_phi_w`` or ``phi_w_deg`` (not both), else from
+    ``laws.tan_phi_w``; it is not applied in the ``fixed`` mode (a note says so).
     Raises ``ValueError`` with one clear line for invalid input (R_n < 0, B outside [0, 1],
-    A < 0, C <= 0, unknown mode).
+    A < 0, C <= 0, tan phi_w < 0 or phi_w outside [0, 90) deg, unknown mode).
     """
     if bc not in MODES:
         raise ValueError(f"wall condition --bc {bc!r} is unknown; valid: {', '.join(MODES)}")
     Rn = _check_rn(Rn)
+    tan_phi_w = _friction_limit(tan_phi_w, phi_w_deg)
     if A is None and B is None and C is None:
         laws = laws or WallLaws.paper()
         ev = laws.evaluate(Rn)
         A, B, C = ev["A"], ev["B"], ev["C"]
         regime = regime or ev["regime"]
+        if tan_phi_w is None and ev["tan_phi_w"] is not None:
+            tan_phi_w = _friction_limit(ev["tan_phi_w"], None)
     if regime is None:
         regime = "fully_rough" if Rn >= Rn_crit else "interface"
     if regime not in ("interface", "fully_rough"):
@@ -177,6 +202,26 @@ def resolve_wall(bc: str, Rn: float, *, A: float | None = None, B: float | None 
             notes.append(f"R_n = {Rn:g} < R_min = {Rn_min:g}: couple-free static wall (d50/C -> 0)")
     if not (d50 > 0 and math.isfinite(d50)):
         raise ValueError(f"d50={d50} must be a positive length [m]")
+    if mode == "fixed" and tan_phi_w is not None:
+        notes.append("the wall friction limit is not applied in the fixed mode (u = v = omega = 0)")
+        tan_phi_w = None
     return WallCondition(mode=mode, requested=bc, Rn=Rn, A=A, B=B, C=C, d50=float(d50),
                          regime=regime, couple_sign=float(couple_sign), Rn_min=float(Rn_min),
-                         notes=tuple(notes))
+                         notes=tuple(notes), tan_phi_w=tan_phi_w)
+
+
+def _friction_limit(tan_phi_w, phi_w_deg) -> float | None:
+    """tan(phi_w) from either argument (None: no limit); ValueError for invalid values."""
+    if tan_phi_w is not None and phi_w_deg is not None:
+        raise ValueError("give the wall friction as tan_phi_w or phi_w_deg, not both")
+    if phi_w_deg is not None:
+        phi = float(phi_w_deg)
+        if not (math.isfinite(phi) and 0.0 <= phi < 90.0):
+            raise ValueError(f"wall friction angle phi_w = {phi:g} deg is invalid: valid 0 <= phi_w < 90")
+        return math.tan(math.radians(phi))
+    if tan_phi_w is None:
+        return None
+    t = float(tan_phi_w)
+    if not (math.isfinite(t) and t >= 0.0):
+        raise ValueError(f"wall friction tan(phi_w) = {t:g} is invalid: it must be finite and >= 0")
+    return t

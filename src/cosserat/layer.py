@@ -16,6 +16,12 @@ Unknowns are written ``x = g(U) + P z`` (note §3.10, §4.3):
   balance ``R_omega - c' R_x = 0``, i.e. wall couple ``mu = c' t`` (Petrov–Galerkin).
 * Equations ``Q^T r(x) = 0`` with ``r = F_int - F_ext``; Jacobian ``Q^T K_T P``.  At Dirichlet
   DOFs ``r`` is the reaction of the support on the body (used for wall tractions).
+* Wall friction limit (``WallBC.tan_phi_w``; docs/cosserat.md §5.1): the wall u_x DOFs are
+  ``B U + d`` with one free excess slip ``d``, held to the law by a Coulomb-capped spring
+  (:class:`~cosserat.wall_friction.WallFriction`) whose force ``tau W`` enters the d row (and
+  ``c' tau W`` the static couple row instead of the folded wall-u_x rows); a fixed wall
+  rotation becomes ``omega_w = a u_w``, a weighted slave of the d column (``P`` column weights
+  ``cw``, its rows are reactions).
 
 Loading: top ``u_x = U`` (``TopBC.ux_coef * U``), top omega fixed (rough lid) or free, top
 ``u_y`` either a rigid lid under the constant normal stress ``sigma_n`` (consistent nodal
@@ -42,130 +48,11 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
+from .config import LayerConfig, TopBC, WallBC  # noqa: F401  (public names of this module)
 from .forms import BOperator
 from .material import Material
 from .plasticity import return_map
-
-
-# ---------------------------------------------------------------------- boundary descriptions
-@dataclass(frozen=True)
-class WallBC:
-    """Conditions at the wall ``y = 0`` as linear functions of the box displacement U.
-
-    ``ux_coef``: wall slip ``u_w = ux_coef * U``.  ``omega``: ``"fixed"`` (``omega_w =
-    omega_coef * U``, omega_coef in rad/m), ``"free"`` (couple-free, m_y = 0) or ``"static"``
-    (wall couple ``mu = c_prime * t`` with t, mu the shear traction and couple of the wall on
-    the body; c_prime in m).  ``u_y = 0`` always.
-    """
-
-    ux_coef: float = 0.0
-    omega: str = "fixed"
-    omega_coef: float = 0.0
-    c_prime: float = 0.0
-
-    def __post_init__(self):
-        if self.omega not in ("fixed", "free", "static"):
-            raise ValueError(f"WallBC omega={self.omega!r}; valid: fixed, free, static")
-        for n in ("ux_coef", "omega_coef", "c_prime"):
-            if not math.isfinite(getattr(self, n)):
-                raise ValueError(f"WallBC {n}={getattr(self, n)} is not finite")
-
-
-@dataclass(frozen=True)
-class TopBC:
-    """Conditions at the top ``y = H``: ``u_x = ux_coef * U``; omega ``"fixed"`` (``omega_coef *
-    U``, rad/m; default 0 = rough lid) or ``"free"``; ``uy = "lid"`` (rigid lid, constant sigma_n)
-    or ``"fixed"`` (u_y = 0, no normal load)."""
-
-    ux_coef: float = 1.0
-    omega: str = "fixed"
-    omega_coef: float = 0.0
-    uy: str = "lid"
-
-    def __post_init__(self):
-        if self.omega not in ("fixed", "free"):
-            raise ValueError(f"TopBC omega={self.omega!r}; valid: fixed, free")
-        if self.uy not in ("lid", "fixed"):
-            raise ValueError(f"TopBC uy={self.uy!r}; valid: lid, fixed")
-
-
-@dataclass(frozen=True)
-class LayerConfig:
-    """Geometry, loading and solver settings of the layer (SI units).
-
-    Element height: ``y_nodes`` (explicit node heights) > ``ny`` > ``h`` > default ``d50/2``.
-    Step sizes default to multiples of d50 (note §3.10): ``dU0 = 0.01``, ``dU_max = 0.04``,
-    ``dU_min = 1e-6`` d50.  ``save_every`` [m]: spacing of saved profile/field snapshots (the
-    final state is always saved; ``None`` = final only).  ``gamma0`` in ``gamma0_zone =
-    (y0, y1)``: initial plastic strain (pre-softened wall zone, note A7); ``kfac`` in
-    ``kfac_zone``: factor on the yield strength k (J2 imperfection, note §6c).  Zones are open
-    intervals ``y0 < y < y1`` applied at the quadrature points.
-    ``h_max_over_l``: reject meshes with element height > this * l (None: no check).
-    """
-
-    H: float = 0.02
-    h: float | None = None
-    ny: int | None = None
-    nx: int = 3
-    y_nodes: tuple | None = None
-    element: str = "quad"
-    sigma_n: float = 100e3
-    U_max: float = 7e-3
-    dU0: float | None = None
-    dU_max: float | None = None
-    dU_min: float | None = None
-    grow: float = 1.5
-    grow_iters: int = 4
-    max_iter: int = 20
-    tol: float = 1e-9
-    save_every: float | None = 0.5e-3
-    gamma0: float = 0.0
-    gamma0_zone: tuple = (0.0, 0.0)
-    kfac: float = 1.0
-    kfac_zone: tuple = (0.0, 0.0)
-    h_max_over_l: float | None = 1.0
-
-    def __post_init__(self):
-        if not (self.H > 0 and math.isfinite(self.H)):
-            raise ValueError(f"layer height H={self.H} must be a positive length [m]")
-        if self.nx < 1:
-            raise ValueError(f"nx={self.nx} must be >= 1 element column")
-        if self.element not in ("quad", "tri"):
-            raise ValueError(f"element={self.element!r}; valid: quad (Q2/Q1), tri (P2/P1)")
-        if not (self.sigma_n >= 0 and math.isfinite(self.sigma_n)):
-            raise ValueError(f"sigma_n={self.sigma_n} must be >= 0 [Pa]")
-        if not (self.U_max > 0 and math.isfinite(self.U_max)):
-            raise ValueError(f"U_max={self.U_max} must be a positive displacement [m]")
-        if self.h is not None and not self.h > 0:
-            raise ValueError(f"element height h={self.h} must be > 0 [m]")
-        if self.ny is not None and self.ny < 1:
-            raise ValueError(f"ny={self.ny} must be >= 1")
-        if self.save_every is not None and not self.save_every > 0:
-            raise ValueError(f"save_every={self.save_every} must be > 0 [m] or None")
-
-    def check_mesh(self, material) -> np.ndarray:
-        """Node heights for ``material``; ValueError if the elements are too tall for its l."""
-        y = self.node_heights(material.d50)
-        hmax = float(np.max(np.diff(y)))
-        if self.h_max_over_l is not None and hmax > self.h_max_over_l * material.l * (1 + 1e-9):
-            raise ValueError(f"mesh too coarse for l: element height {hmax:.4g} m exceeds "
-                             f"{self.h_max_over_l:g} * l = {self.h_max_over_l * material.l:.4g} m; "
-                             f"refine (smaller h) or use a larger l")
-        return y
-
-    def node_heights(self, d50: float) -> np.ndarray:
-        """Node heights of the strip, 0 .. H."""
-        if self.y_nodes is not None:
-            y = np.asarray(self.y_nodes, float)
-            if y[0] != 0 or not np.isclose(y[-1], self.H) or np.any(np.diff(y) <= 0):
-                raise ValueError("y_nodes must increase strictly from 0 to H")
-            return y
-        if self.ny is not None:
-            ny = int(self.ny)
-        else:
-            h = self.h if self.h is not None else 0.5 * d50
-            ny = max(1, int(round(self.H / h)))
-        return np.linspace(0.0, self.H, ny + 1)
+from .wall_friction import WallFriction
 
 
 class ConvergenceError(RuntimeError):
@@ -196,6 +83,7 @@ class History:
     v_top: list = field(default_factory=list)
     iterations: list = field(default_factory=list)
     n_plastic: list = field(default_factory=list)
+    wall_state: list = field(default_factory=list)   #: "stick" / "slip" (limited wall only)
 
 
 @dataclass
@@ -232,6 +120,11 @@ class ShearLayer:
         self._dirichlet_dofs()
         self._reduced_maps()
         self._external_load()
+        self.fric = None
+        if wall.limited:
+            sn = config.sigma_n if top.uy == "lid" else 0.0
+            self.fric = WallFriction(k_w=wall.k_w_rel * material.G / self.H,
+                                     tau_max=sn * wall.tan_phi_w)
         self._init_state()
 
     def _build_mesh(self) -> None:
@@ -285,6 +178,10 @@ class ShearLayer:
             master[self.top_uy] = self.top_uy[0]
         if wall.omega == "static":
             master[self.wall_om] = self.wall_om[0]
+        if wall.limited:             # the wall slips rigidly; a fixed omega follows the slip
+            master[self.wall_ux] = self.wall_ux[0]
+            if wall.omega == "fixed":
+                master[self.wall_om] = self.wall_ux[0]
         for _ in range(10):  # resolve chains
             master = master[master]
         self.master = master
@@ -293,11 +190,11 @@ class ShearLayer:
         """Dirichlet DOFs with their coefficient of U (values g = coef * U)."""
         wall, top, master = self.wall, self.top, self.master
         coef = {}
-        for d in self.wall_ux:
+        for d in self.wall_ux if not wall.limited else ():
             coef[int(d)] = wall.ux_coef
         for d in self.wall_uy:
             coef[int(d)] = 0.0
-        if wall.omega == "fixed":
+        if wall.omega == "fixed" and not wall.limited:
             for d in self.wall_om:
                 coef[int(d)] = wall.omega_coef
         for d in self.top_ux:
@@ -316,6 +213,10 @@ class ShearLayer:
             gcoef_m[master[d]] = c
         self.is_dirichlet = is_dir[master]  # per full DOF
         self.gcoef = np.where(self.is_dirichlet, gcoef_m[master], 0.0)
+        if wall.limited:   # u_w = B U + d with the excess slip d free (x = g + P z)
+            self.gcoef[self.wall_ux] = wall.ux_coef
+            if wall.omega == "fixed":
+                self.gcoef[self.wall_om] = wall.omega_per_slip * wall.ux_coef
         # check consistency of tied Dirichlet values
         for d, c in coef.items():
             if not np.isclose(gcoef_m[master[d]], c):
@@ -333,24 +234,35 @@ class ShearLayer:
         self.cmap = np.where(self.is_dirichlet, -1, red[master])      # full DOF -> reduced column
         self.rmap = self.cmap.copy()                                   # full row -> reduced row
         self.rw = (self.cmap >= 0).astype(float)                       # row weight
-        if wall.omega == "static":
+        self.cw = None                                                 # column weights (limited wall)
+        if wall.omega == "static" and not wall.limited:
             om_red = red[self.wall_om[0]]
             self.rmap[self.wall_ux] = om_red
             self.rw[self.wall_ux] = -wall.c_prime
+        if wall.limited:
+            self._us, self._om_red = red[self.wall_ux[0]], red[self.wall_om[0]]
+            self.cw = np.ones(self.N)
+            if wall.omega == "fixed":   # omega_w = a u_w: weighted column, couple rows are reactions
+                self.cw[self.wall_om] = wall.omega_per_slip
+                self.rw[self.wall_om] = 0.0
         # sparse P and Q (for inspection / tests); the solver uses the maps directly
         i = np.nonzero(self.cmap >= 0)[0]
-        self.P = sp.csr_matrix((np.ones(i.size), (i, self.cmap[i])), shape=(self.N, self.nred))
+        pw = np.ones(i.size) if self.cw is None else self.cw[i]
+        self.P = sp.csr_matrix((pw, (i, self.cmap[i])), shape=(self.N, self.nred))
         j = np.nonzero((self.rmap >= 0) & (self.rw != 0))[0]
         self.Q = sp.csr_matrix((self.rw[j], (j, self.rmap[j])), shape=(self.N, self.nred))
         # reduced tangent pattern: entries (e, a, b) with a valid row and column
         rows, cols = self.B._rows, self.B._cols
         ok = (self.rmap[rows] >= 0) & (self.rw[rows] != 0) & (self.cmap[cols] >= 0)
         self._red_sel = np.nonzero(ok)[0]
+        wts = self.rw[rows[ok]] if self.cw is None else self.rw[rows[ok]] * self.cw[cols[ok]]
         self._red_pat = BOperator.pattern(self.rmap[rows[ok]], self.cmap[cols[ok]],
-                                          self.rw[rows[ok]], (self.nred, self.nred))
+                                          wts, (self.nred, self.nred))
         # residual weights for the convergence norm: moment rows scaled by 1/l
         wnorm = np.ones(self.nred)
         om_all = np.asarray(basis.get_dofs(elements=True).all(_OM), dtype=np.int64)
+        if wall.limited and wall.omega == "fixed":   # slaved wall rotations are not moment rows
+            om_all = np.setdiff1d(om_all, self.wall_om)
         wnorm[self.cmap[om_all][self.cmap[om_all] >= 0]] = 1.0 / mat.l
         self._wnorm = wnorm
 
@@ -424,23 +336,47 @@ class ShearLayer:
         ok = self.rmap >= 0
         return np.bincount(self.rmap[ok], weights=self.rw[ok] * r[ok], minlength=self.nred)
 
-    def reduced_tangent(self, Dt: np.ndarray):
-        """``Q^T K_T P`` (CSR) from point tangents, together with the element matrices."""
+    def reduced_tangent(self, Dt: np.ndarray, dtau: float | None = None):
+        """``Q^T K_T P`` (CSR) from point tangents, together with the element matrices; with a
+        limited wall plus the spring's ``W dtau/du_s`` (default: the last trial's tangent)."""
         Ke = self.B.element_matrices(Dt)
-        return BOperator.scatter(self._red_pat, Ke.ravel()[self._red_sel]), Ke
+        K = BOperator.scatter(self._red_pat, Ke.ravel()[self._red_sel])
+        if self.fric is not None:
+            K = K + self._spring_matrix(self.fric.dtau if dtau is None else dtau)
+        return K, Ke
+
+    def _spring_rows(self, value: float) -> tuple:
+        """Reduced rows and values of ``value * (e_us + c' e_omega)`` (the spring's force on
+        the slip equation and, for the static wall, on the couple balance R_om - c' F = 0)."""
+        if self.wall.omega == "static" and self.wall.c_prime != 0.0:
+            return [self._us, self._om_red], [value, self.wall.c_prime * value]
+        return [self._us], [value]
+
+    def _spring_matrix(self, dtau: float):
+        rows, vals = self._spring_rows(self.W * dtau)
+        return sp.csr_matrix((vals, (rows, [self._us] * len(rows))), shape=(self.nred, self.nred))
+
+    def _add_spring(self, rr: np.ndarray, tau: float) -> np.ndarray:
+        """Add the spring's reduced residual ``tau W (e_us + c' e_omega)`` to ``rr`` (in place)."""
+        rows, vals = self._spring_rows(tau * self.W)
+        for i, v in zip(rows, vals):
+            rr[i] += v
+        return rr
 
     def prolong(self, z: np.ndarray) -> np.ndarray:
         """``P z``."""
         out = np.zeros(self.N)
         ok = self.cmap >= 0
-        out[ok] = z[self.cmap[ok]]
+        out[ok] = z[self.cmap[ok]] if self.cw is None else z[self.cmap[ok]] * self.cw[ok]
         return out
 
-    def _eval_reduced(self, x):
+    def _eval_reduced(self, x, d=0.0):
         r, nfail = self.evaluate(x)
         if nfail:
             raise _StepFailure(f"return mapping failed at {nfail} points")
         rr = self.reduce_vector(r)
+        if self.fric is not None:
+            self._add_spring(rr, self.fric.trial(d))
         res = self._norm(rr)
         if not math.isfinite(res):
             raise _StepFailure("NaN residual")
@@ -449,13 +385,15 @@ class ShearLayer:
     def _norm(self, rr: np.ndarray) -> float:
         return float(np.linalg.norm(rr * self._wnorm))
 
-    def _commit(self, x, r, U):
-        self.x_c, self.r_c, self.U_c = x.copy(), r.copy(), float(U)
+    def _commit(self, x, r, U, d=0.0):
+        self.x_c, self.r_c, self.U_c, self.d_c = x.copy(), r.copy(), float(U), float(d)
         self.sig_c = self.sig.copy()
         self.eps_c = self.eps.copy()
         self.gam_c = self.gam.copy()
         self.Dt_c = self.Dt.copy()
         self._Kc = None
+        if getattr(self, "fric", None) is not None:
+            self.fric.commit()
 
     # ------------------------------------------------------------------ one load step
     def step(self, U_new: float) -> int:
@@ -466,20 +404,24 @@ class ShearLayer:
         cfg = self.config
         dg = self.g(U_new) - self.g(self.U_c)
         if self._Kc is None:
-            Kred, Ke = self.reduced_tangent(self.Dt_c)
+            Kred, Ke = self.reduced_tangent(self.Dt_c, None if self.fric is None else self.fric.dtau_c)
             self._Kc = (splu(Kred.tocsc(), permc_spec="MMD_AT_PLUS_A"), Ke)
         lu, Ke = self._Kc
         Kdg = np.bincount(self.B.ed.ravel(),
                           np.matmul(Ke, dg[self.B.ed][:, :, None])[:, :, 0].ravel(), minlength=self.N)
-        dz = lu.solve(-(self.reduce_vector(self.r_c + Kdg)))
+        rhs = self.reduce_vector(self.r_c + Kdg)
+        if self.fric is not None:   # the committed spring force (at fixed excess slip d)
+            self._add_spring(rhs, self.fric.tau_c)
+        dz = lu.solve(-rhs)
         x = self.x_c + dg + self.prolong(dz)
-        r, rr, res = self._eval_reduced(x)
+        d = self.d_c + (dz[self._us] if self.fric is not None else 0.0)
+        r, rr, res = self._eval_reduced(x, d)
         grow = 0
         for it in range(1, cfg.max_iter + 1):
             # force scale: the normal load sigma_n W, or the shear force tau W when larger
             ref = max(self.F_ref, abs(r[self.wall_ux].sum()), abs(r[self.top_ux].sum()))
             if res <= cfg.tol * ref:
-                self._commit(x, r, U_new)
+                self._commit(x, r, U_new, d)
                 return it
             Kred, _ = self.reduced_tangent(self.Dt)
             try:
@@ -488,7 +430,8 @@ class ShearLayer:
                 raise _StepFailure(str(exc)) from None
             dx = self.prolong(dz)
             x_new = x + dx
-            r_new, rr_new, res_new = self._eval_reduced(x_new)
+            dd = dz[self._us] if self.fric is not None else 0.0
+            r_new, rr_new, res_new = self._eval_reduced(x_new, d + dd)
             # backtracking line search when the full Newton step increases the residual: breaks
             # the loading/unloading cycles of points at the elastic-plastic boundary
             alpha = 1.0
@@ -496,11 +439,11 @@ class ShearLayer:
                 alpha *= 0.5
                 self.stats["line_search"] = self.stats.get("line_search", 0) + 1
                 x_new = x + alpha * dx
-                r_new, rr_new, res_new = self._eval_reduced(x_new)
+                r_new, rr_new, res_new = self._eval_reduced(x_new, d + alpha * dd)
             grow = grow + 1 if res_new > res else 0
             if grow >= 3:
                 raise _StepFailure("residual grew in 3 consecutive iterations")
-            x, r, rr, res = x_new, r_new, rr_new, res_new
+            x, r, rr, res, d = x_new, r_new, rr_new, res_new, d + alpha * dd
         raise _StepFailure(f"no convergence in {cfg.max_iter} iterations (residual {res:.3e})")
 
     # ------------------------------------------------------------------ the loading history
@@ -585,6 +528,8 @@ class ShearLayer:
             getattr(h, k).append(float(s[k]))
         h.iterations.append(int(it))
         h.n_plastic.append(int(np.count_nonzero(self.flag == 1)))
+        if self.fric is not None:
+            h.wall_state.append(self.fric.state)
         if abs(s["tau"]) > self._peak_tau:   # keep the state at the peak wall shear stress
             self._peak_tau = abs(s["tau"])
             self._peak_snap = self._snapshot()

@@ -131,10 +131,37 @@ def histories(layer) -> dict:
     U, tau, mu = np.array(h.U), np.array(h.tau), np.array(h.mu_w)
     uw, ow = np.array(h.u_w), np.array(h.omega_w)
     phi = np.degrees(np.arctan2(tau, sn)) if sn > 0 else np.full_like(tau, np.nan)
-    return {"U": U, "tau": tau, "phi_w_deg": phi, "eps_v": np.array(h.v_top) / layer.H,
-            "v_top": np.array(h.v_top), "u_w": uw, "omega_w": ow, "mu_w": mu,
-            "A_FE": _ratio(ow * d50, uw), "B_FE": _ratio(uw, U), "C_FE": _ratio(tau * d50, mu),
-            "iterations": np.array(h.iterations), "n_plastic": np.array(h.n_plastic)}
+    out = {"U": U, "tau": tau, "phi_w_deg": phi, "eps_v": np.array(h.v_top) / layer.H,
+           "v_top": np.array(h.v_top), "u_w": uw, "omega_w": ow, "mu_w": mu,
+           "A_FE": _ratio(ow * d50, uw), "B_FE": _ratio(uw, U), "C_FE": _ratio(tau * d50, mu),
+           "iterations": np.array(h.iterations), "n_plastic": np.array(h.n_plastic)}
+    if getattr(layer, "fric", None) is not None:   # frictional wall: state, tau / sigma_n
+        out["wall_state"] = list(h.wall_state)
+        out["tau_over_sigma_n"] = tau / sn if sn > 0 else np.full_like(tau, np.nan)
+    return out
+
+
+def wall_friction(layer, hist: dict, snaps) -> dict | None:
+    """The ``wall_friction`` record of ``result.json`` (None without a friction limit): limit,
+    spring, and the wall state, actual slip and tau/sigma_n at every saved U."""
+    fric = getattr(layer, "fric", None)
+    if fric is None:
+        return None
+    wall = layer.wall
+    U = np.asarray(hist["U"])
+    saved = []
+    for s in snaps:
+        i = int(np.argmin(np.abs(U - s.U)))
+        saved.append({"U": U[i], "state": hist["wall_state"][i], "u_w": hist["u_w"][i],
+                      "omega_w": hist["omega_w"][i], "tau": hist["tau"][i],
+                      "tau_over_sigma_n": hist["tau_over_sigma_n"][i]})
+    return {"tan_phi_w": wall.tan_phi_w, "phi_w_deg": math.degrees(math.atan(wall.tan_phi_w)),
+            "tau_max": fric.tau_max, "k_w": fric.k_w, "k_w_rel": wall.k_w_rel,
+            "law": "tau = k_w (u_w - B U - g_p), |tau| <= sigma_n tan_phi_w (elastic-perfectly "
+                   "plastic interface spring; docs/cosserat.md 5.1)",
+            "n_slip": int(sum(st == "slip" for st in hist["wall_state"])),
+            "first_slip_U": next((float(u) for u, st in zip(U, hist["wall_state"]) if st == "slip"), None),
+            "plastic_slip": fric.gp_c, "saved": saved}
 
 
 def _clean(v):
@@ -215,6 +242,9 @@ def result_dict(layer, wall=None, *, status: str = "converged", message: str = "
         "solver": dict(layer.stats),
         "versions": _versions(),
     }
+    fr = wall_friction(layer, hist, snaps)
+    if fr is not None:
+        d["wall_friction"] = fr
     if extra:
         d.update(extra)
     return _clean(d)

@@ -6,7 +6,8 @@
 
 Wall modes (--bc): fixed (u = v = omega = 0; forced for R_n >= R_crit), kinematic
 (u_w = B U, omega_w = A u_w / d50), static (u_w = B U, wall couple = -(d50/C) x wall
-shear traction).  The layer is H high (default 20 mm = 40 d50), periodic in x, under a rigid
+shear traction); --phi-w DEG adds a Coulomb limit |tau| <= sigma_n tan(phi_w) at the wall
+(kinematic and static: the wall sticks to the law below it and slips at it).  The layer is H high (default 20 mm = 40 d50), periodic in x, under a rigid
 rough lid at constant normal stress; the lid is displaced by U up to --u-max (SI units).
 
 Material (--material): "plastic" (default sand set S0: Drucker-Prager, peak 50 deg,
@@ -54,6 +55,9 @@ def add_arguments(parser) -> None:
                              "default 4 in the fixed mode, 0 otherwise")
     parser.add_argument("--couple-sign", type=float, default=-1.0, choices=(-1.0, 1.0),
                         help="sign of the static wall relation mu = sign*(d50/C)*t (default -1)")
+    parser.add_argument("--phi-w", type=float, default=None, metavar="DEG",
+                        help="wall friction angle: Coulomb limit |tau| <= sigma_n tan(phi_w) at the "
+                             "wall (kinematic and static modes; default: no limit)")
     parser.add_argument("--allow-unusable-laws", action="store_true",
                         help="apply laws whose fit verdict is 'not usable' (default: refused)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -66,7 +70,8 @@ def case_from_args(args):
     return LayerCase(rn=args.rn, bc=args.bc, laws=args.laws, material=args.material,
                      height=args.height, u_max=args.u_max, sigma_n=args.sigma_n, h=args.h,
                      save_every=args.save_every or 0.0, wall_imperfection=args.wall_imperfection,
-                     couple_sign=args.couple_sign, allow_unusable=args.allow_unusable_laws)
+                     couple_sign=args.couple_sign, allow_unusable=args.allow_unusable_laws,
+                     phi_w_deg=args.phi_w)
 
 
 def run(args) -> int:
