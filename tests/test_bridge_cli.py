@@ -52,7 +52,8 @@ def test_round_trip_stats_fit_laws_json_evaluate(tmp_path, capsys):
     assert got[0] == laws.evaluate(0.3) == direct.evaluate(0.3)
     assert got[0]["regime"] == "interface"
     assert got[0]["A"] == pytest.approx(0.3 * laws.A.params["a"], rel=1e-15)
-    assert got[1] == {"Rn": 0.75, "A": 0.0, "B": 0.0, "C": laws.C(0.75), "regime": "fully_rough"}
+    assert got[1] == {"Rn": 0.75, "A": 0.0, "B": 0.0, "C": laws.C(0.75), "regime": "fully_rough",
+                      "phi_w_deg": laws.phi_w_deg(0.75)}      # the friction law, Table-2-like
     assert got[2]["C"] == "inf" and got[2]["B"] == 1.0
 
 
@@ -79,10 +80,12 @@ def test_fit_paper_and_laws_query(tmp_path, capsys, monkeypatch):
     ev = json.loads(capsys.readouterr().out)
     assert ev == {"Rn": 0.3, "A": pytest.approx(0.3 * 1271 / 3226, rel=1e-9),
                   "B": pytest.approx(1 - 0.3 * 4051 / 3226, rel=1e-9),
-                  "C": pytest.approx(0.48 / 0.3, rel=1e-9), "regime": "interface"}
+                  "C": pytest.approx(0.48 / 0.3, rel=1e-9), "regime": "interface",
+                  "phi_w_deg": pytest.approx(Laws.read("laws.json").phi_w_deg(0.3), rel=1e-12)}
     assert main(["laws", "--paper", "--rn", "0.3"]) == 0
     assert json.loads(capsys.readouterr().out) == {"Rn": 0.3, "A": 0.15, "B": 0.7,
-                                                   "C": pytest.approx(1 / 0.3), "regime": "interface"}
+                                                   "C": pytest.approx(1 / 0.3), "regime": "interface",
+                                                   "phi_w_deg": None}   # eqs 7-9: no friction law
     assert main(["fit", "--paper", "--form", "B=hill:all,C=power:all", "-o", "alt.json"]) == 0
     capsys.readouterr()
     alt = Laws.read(tmp_path / "alt.json")

@@ -31,7 +31,8 @@ SQRT2 = math.sqrt(2.0)
 def test_paper_laws_exact_values(Rn, A, B, C):
     ev = Laws.paper().evaluate(Rn)
     assert ev == {"Rn": Rn, "A": pytest.approx(A, rel=1e-15), "B": pytest.approx(B, rel=1e-15),
-                  "C": pytest.approx(C, rel=1e-15), "regime": "interface"}
+                  "C": pytest.approx(C, rel=1e-15), "regime": "interface",
+                  "phi_w_deg": None}           # the paper proposes no friction law
 
 
 def test_regime_switch_at_075():
@@ -40,8 +41,10 @@ def test_regime_switch_at_075():
     assert below["regime"] == "interface"
     assert below["A"] == pytest.approx(0.375) and below["B"] == pytest.approx(0.25)
     # fully rough: omega = u = v = 0, so A = B = 0; C is the law value (information only)
-    assert at == {"Rn": 0.75, "A": 0.0, "B": 0.0, "C": pytest.approx(4 / 3), "regime": "fully_rough"}
-    assert above == {"Rn": 2.0, "A": 0.0, "B": 0.0, "C": 0.5, "regime": "fully_rough"}
+    assert at == {"Rn": 0.75, "A": 0.0, "B": 0.0, "C": pytest.approx(4 / 3), "regime": "fully_rough",
+                  "phi_w_deg": None}
+    assert above == {"Rn": 2.0, "A": 0.0, "B": 0.0, "C": 0.5, "regime": "fully_rough",
+                     "phi_w_deg": None}
     assert p.regime(0.7499) == "interface" and p.regime(0.75) == "fully_rough"
 
 
@@ -51,7 +54,8 @@ def test_C_singularity_at_zero_is_a_documented_infinity():
         warnings.simplefilter("error")          # no ZeroDivision, no RuntimeWarning
         ev = p.evaluate(0.0)
         assert p.C.raw(np.array([0.0, 0.5])).tolist() == [math.inf, 2.0]
-    assert ev == {"Rn": 0.0, "A": 0.0, "B": 1.0, "C": math.inf, "regime": "interface"}
+    assert ev == {"Rn": 0.0, "A": 0.0, "B": 1.0, "C": math.inf, "regime": "interface",
+                  "phi_w_deg": None}
     text = dumps_evaluation(ev)                 # strict JSON: inf is the string "inf"
     def no_constants(name):
         raise AssertionError(f"non-JSON constant {name}")

@@ -8,6 +8,7 @@ pipeline in the middle and reruns it.
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -71,7 +72,15 @@ def test_fit_fe_report_from_run_folders_then_a_rerun_touches_nothing(tmp_path):
     k = json.loads((out / "fe" / "spheres_rn0.5_kinematic" / "result.json").read_text())
     assert k["wall_mode"] == "kinematic" and k["status"] == "converged"
     assert k["A"] == pytest.approx(0.45, rel=1e-9) and k["B"] == pytest.approx(0.35, rel=1e-9)
-    assert k["implied"]["B"] == pytest.approx(0.35, rel=1e-9)          # u_w = B U applied
+    # the fitted wall friction caps the wall stress: the wall follows u_w = B U until it slips
+    # at tau = sigma_n tan(phi_w), then runs ahead of B U (docs/cosserat.md 5.1)
+    fr, wf = k["laws"]["friction"], k["wall_friction"]
+    assert fr["from"] == "law" and wf["tan_phi_w"] == pytest.approx(
+        math.tan(math.radians(fr["phi_w_deg"])), rel=1e-12)
+    assert wf["first_slip_U"] > 0 and k["implied"]["B"] > 0.35        # slipped ahead of B U
+    for st in wf["saved"]:
+        if st["state"] == "slip":                                      # at the limit: 1e-6
+            assert st["tau_over_sigma_n"] == pytest.approx(wf["tan_phi_w"], rel=1e-6)
     assert k["implied"]["A"] == pytest.approx(0.45, rel=1e-9)          # omega_w = A u_w/d50
     assert k["parameters"]["H"] == 4e-3 and k["parameters"]["U_max"] == 6e-4
     assert k["laws"]["source"] == os.path.abspath(out / "laws_spheres.json")

@@ -8,6 +8,12 @@
 A law the chosen wall mode applies (:data:`MODE_LAWS`) whose fit verdict is "not usable"
 (``laws.json``, docs/bridge.md "Fit verdict") is refused with one line
 (:class:`UnusableLawError`) unless the case allows it (``allow_unusable``).
+
+The wall friction limit (docs/cosserat.md §5.1): an explicit ``LayerCase.phi_w_deg`` wins;
+otherwise, in the kinematic and static modes (:data:`FRICTION_MODES`), the laws' residual
+friction law ``phi_w`` gives phi_w = law(R_n) when the laws have one (refused like A, B, C
+when not usable); without one the wall has no limit.  result.json's ``laws.friction`` says
+which (docs/bridge.md, "The wall friction laws").
 """
 from __future__ import annotations
 
@@ -18,7 +24,8 @@ from dataclasses import asdict, dataclass
 from dembc_common.validate import ConfigError
 
 __all__ = ["LayerCase", "run_layer_case", "load_material", "laws_values", "UnusableLawError",
-           "MODE_LAWS", "WALL_IMPERFECTION_GAMMA_P", "WALL_IMPERFECTION_D50", "PAPER_LAWS_SOURCE"]
+           "MODE_LAWS", "FRICTION_MODES", "FRICTION_LAW", "WALL_IMPERFECTION_GAMMA_P",
+           "WALL_IMPERFECTION_D50", "PAPER_LAWS_SOURCE"]
 
 #: Fixed wall mode: a pre-softened wall zone (initial plastic shear strain gamma_p0 over the
 #: lowest 4 d50) puts the shear band at the wall as in the DEM; without it the band forms at
@@ -31,6 +38,10 @@ BC_MODES = ("kinematic", "static", "fixed")
 #: The laws each wall mode applies (cosserat.interface): kinematic u_w = B U and
 #: omega_w = A u_w/d50; static u_w = B U and m_w = -(d50/C) t_w; fixed u = v = omega = 0.
 MODE_LAWS = {"kinematic": ("A", "B"), "static": ("B", "C"), "fixed": ()}
+#: The wall modes that apply a friction limit (cosserat.interface; fixed: u = v = omega = 0)
+#: and the law that gives it when the case sets none: the residual wall friction.
+FRICTION_MODES = ("kinematic", "static")
+FRICTION_LAW = "phi_w"
 
 
 class UnusableLawError(ValueError):
@@ -124,14 +135,16 @@ def load_material(spec: str):
 
 
 def laws_values(path, rn: float, bc: str | None = None, *, allow_unusable: bool = False,
-                note=None):
-    """The laws at R_n as plain numbers: ``(evaluated {Rn, A, B, C, regime}, source,
-    R_crit, in_range)``; ``path`` None: the paper's eqs 7-9.
+                note=None, friction: bool = True):
+    """The laws at R_n as plain numbers: ``(evaluated {Rn, A, B, C, regime, phi_w_deg},
+    source, R_crit, in_range)``; ``path`` None: the paper's eqs 7-9 (no friction law).
 
     With a wall mode ``bc``: the laws that mode applies (:data:`MODE_LAWS`; "fixed" where
-    R_n is fully rough) must not be "not usable", else :class:`UnusableLawError` (one line)
-    unless ``allow_unusable``, which applies them with a note.  ``note(text)`` also hears of
-    laws without a verdict (a version-1 laws.json: unchecked, applied)."""
+    R_n is fully rough; plus the friction law ``phi_w`` in :data:`FRICTION_MODES` when
+    ``friction`` and the laws have one) must not be "not usable", else
+    :class:`UnusableLawError` (one line) unless ``allow_unusable``, which applies them with a
+    note.  ``note(text)`` also hears of laws without a verdict (a version-1 laws.json:
+    unchecked, applied)."""
     from .laws import Laws
 
     note = note or (lambda text: None)
@@ -146,7 +159,10 @@ def laws_values(path, rn: float, bc: str | None = None, *, allow_unusable: bool 
     if bc is not None:
         if bc not in MODE_LAWS:
             raise ConfigError(f"--bc {bc!r}: valid: {', '.join(BC_MODES)}")
-        applied = MODE_LAWS["fixed" if ev["regime"] == "fully_rough" else bc]
+        mode = "fixed" if ev["regime"] == "fully_rough" else bc
+        applied = MODE_LAWS[mode]
+        if friction and mode in FRICTION_MODES and laws.law(FRICTION_LAW) is not None:
+            applied = (*applied, FRICTION_LAW)
         bad = {law.quantity: law.problems for law in laws.unusable(applied)}
         if bad and not allow_unusable:
             raise UnusableLawError(os.fspath(path), bad)
@@ -158,6 +174,19 @@ def laws_values(path, rn: float, bc: str | None = None, *, allow_unusable: bool 
             note(f"{os.fspath(path)}: law(s) {', '.join(unchecked)} carry no fit verdict "
                  "(a version-1 laws.json): unchecked, applied")
     return ev, source, float(laws.Rn_crit), in_range
+
+
+def _friction_limit(case: LayerCase, ev: dict) -> dict:
+    """The wall friction limit of the case: ``{"phi_w_deg", "from"}`` with "from" one of
+    "--phi-w" (the case's own, wins), "law" (the laws' phi_w at R_n, kinematic and static
+    modes), "none" (no law: no limit) or "fixed wall" (the mode applies no limit)."""
+    if case.phi_w_deg is not None:
+        return {"phi_w_deg": float(case.phi_w_deg), "from": "--phi-w"}
+    if case.bc not in FRICTION_MODES or ev["regime"] == "fully_rough":
+        return {"phi_w_deg": None, "from": "fixed wall"}
+    if ev.get("phi_w_deg") is None:
+        return {"phi_w_deg": None, "from": "none"}
+    return {"phi_w_deg": float(ev["phi_w_deg"]), "from": "law"}
 
 
 def _progress(case: LayerCase, mode: str):
@@ -192,10 +221,12 @@ def run_layer_case(case: LayerCase, out, *, progress: bool = False, note=None):
     note = note or (lambda text: None)
     mat = load_material(case.material)
     ev, source, rn_crit, in_range = laws_values(case.laws, case.rn, case.bc,
-                                                allow_unusable=case.allow_unusable, note=note)
+                                                allow_unusable=case.allow_unusable, note=note,
+                                                friction=case.phi_w_deg is None)
+    friction = _friction_limit(case, ev)
     wall = resolve_wall(case.bc, case.rn, A=ev["A"], B=ev["B"], C=ev["C"], regime=ev["regime"],
                         d50=mat.d50, Rn_crit=rn_crit, couple_sign=case.couple_sign,
-                        phi_w_deg=case.phi_w_deg)
+                        phi_w_deg=friction["phi_w_deg"])
     for text in wall.notes:
         note(text)
     if not in_range:
@@ -214,7 +245,7 @@ def run_layer_case(case: LayerCase, out, *, progress: bool = False, note=None):
     mat.to_toml(os.path.join(out, "material.toml"))
     bar, callback = _progress(case, wall.mode) if progress else (None, None)
     extra = {"laws": {"source": source, "Rn_crit": rn_crit, "evaluated": ev, "in_range": in_range,
-                      "allow_unusable": case.allow_unusable},
+                      "allow_unusable": case.allow_unusable, "friction": friction},
              "imperfection": {"gamma0": cfg.gamma0, "gamma0_zone": list(cfg.gamma0_zone),
                               "height_d50": nimp}}
     try:

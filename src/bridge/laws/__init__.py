@@ -1,4 +1,5 @@
-"""Wall laws A(R_n), B(R_n), C(R_n): forms, fitting, evaluation and ``laws.json``.
+"""Wall laws A(R_n), B(R_n), C(R_n) and the wall friction phi_w(R_n): forms, fitting,
+evaluation and ``laws.json``.
 
 The three interface ratios of the paper (section 5), measured in the DEM at the
 residual state, as functions of the normalized roughness R_n:
@@ -22,20 +23,28 @@ AIC (and AICc) compare forms fitted to the same points.  Each fitted law carries
 (:mod:`~bridge.laws.verdict`: ``usable``, ``problems``): R² < 0, a form rejected by AICc, too
 few points, a C that is not positive; the FE refuses a law that is not usable.
 
+The wall friction laws ``phi_w`` (residual, the FE's wall limit tau <= sigma_n tan phi_w) and
+``phi_w_peak`` fit tan phi_w of each run (stats.json ``phi_res_deg`` / ``phi_peak_deg``) over
+every R_n with saturating forms (ramp, tanh, ramp_r, hill); the form of least AICc is the law
+and carries the same verdict.  They are optional in laws.json (absent: no friction law).
+
 
 Modules: :mod:`~bridge.laws.forms` (the forms), :mod:`~bridge.laws.model` (one law, the set,
 ``laws.json``), :mod:`~bridge.laws.fit` (fitting), :mod:`~bridge.laws.verdict` (the fit
 verdict), :mod:`~bridge.laws.table` (the fit table text).
 """
-from .fit import (Points, check_forms, fit_law, fit_laws, fit_paper, fit_points, fit_quantity,
+from .fit import (Points, check_forms, fit_friction, fit_law, fit_laws, fit_paper, fit_points,
+                  fit_quantity, friction_points,
                   paper_points, points_from_stats)
-from .forms import (DEFAULT_CANDIDATES, DOMAINS, FORMS, FULLY_ROUGH, PAPER_FORMS, QUANTITIES,
+from .forms import (ALL_QUANTITIES, DEFAULT_CANDIDATES, DOMAINS, FORMS, FRICTION,
+                    FRICTION_SOURCES, FULLY_ROUGH, PAPER_FORMS, QUANTITIES,
                     RN_CRIT, Form, LawsError, get_form)
 from .model import SCHEMA, SCHEMA_VERSION, Law, Laws, dumps_evaluation
 from .table import fit_table, format_laws, format_points, verdict_lines
 from .verdict import DELTA_AIC_MAX, R2_MIN, judge
 
-__all__ = ["Points", "check_forms", "fit_law", "fit_laws", "fit_paper", "fit_points",
+__all__ = ["Points", "check_forms", "fit_friction", "friction_points", "ALL_QUANTITIES",
+           "FRICTION", "FRICTION_SOURCES", "fit_law", "fit_laws", "fit_paper", "fit_points",
            "fit_quantity", "paper_points", "points_from_stats", "DEFAULT_CANDIDATES", "DOMAINS",
            "FORMS", "FULLY_ROUGH", "PAPER_FORMS", "QUANTITIES", "RN_CRIT", "Form", "LawsError",
            "get_form", "SCHEMA", "SCHEMA_VERSION", "Law", "Laws", "dumps_evaluation",

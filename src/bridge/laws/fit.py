@@ -1,4 +1,5 @@
-"""Fitting the law forms to measured A, B, C points (scipy ``curve_fit``, AIC)."""
+"""Fitting the law forms to measured A, B, C and wall friction points (scipy ``curve_fit``,
+AIC)."""
 from __future__ import annotations
 
 import datetime as _dt
@@ -10,12 +11,13 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from .. import reference
-from .forms import DEFAULT_CANDIDATES, DOMAINS, QUANTITIES, RN_CRIT, LawsError, get_form
+from .forms import (ALL_QUANTITIES, DEFAULT_CANDIDATES, DOMAINS, FRICTION, FRICTION_SOURCES,
+                    QUANTITIES, RN_CRIT, LawsError, get_form)
 from .model import Law, Laws
-from .verdict import with_verdict
+from .verdict import EXACT_FIT_1_MINUS_R2, aicc_of, with_verdict
 
-__all__ = ["Points", "fit_law", "fit_quantity", "check_forms", "fit_points",
-           "points_from_stats", "fit_laws", "paper_points", "fit_paper"]
+__all__ = ["Points", "fit_law", "fit_quantity", "fit_friction", "check_forms", "fit_points",
+           "points_from_stats", "friction_points", "fit_laws", "paper_points", "fit_paper"]
 
 
 # ---- points and fitting -------------------------------------------------------------
@@ -97,7 +99,7 @@ def fit_law(points: Points, form: str, domain: str = "interface",
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OptimizeWarning)
         try:
-            popt, pcov = curve_fit(spec.func, x, y, p0=p0, sigma=sigma,
+            popt, pcov = curve_fit(spec.curve(Rn_crit), x, y, p0=p0, sigma=sigma,
                                    absolute_sigma=absolute, bounds=(lo, hi), max_nfev=20000,
                                    xtol=1e-14, ftol=1e-14, gtol=1e-14)
         except (RuntimeError, ValueError) as exc:
@@ -107,7 +109,7 @@ def fit_law(points: Points, form: str, domain: str = "interface",
                         f"(n = {n}, R_n = {sorted(set(x.tolist()))})")
 
     w = np.ones_like(y) if sigma is None else 1.0 / np.asarray(sigma) ** 2
-    r = y - spec.func(x, *popt)
+    r = y - spec.curve(Rn_crit)(x, *popt)
     chi2 = float(np.sum(w * r * r))
     ybar = np.sum(w * y) / np.sum(w)
     sst = float(np.sum(w * (y - ybar) ** 2))
@@ -147,11 +149,43 @@ def fit_quantity(points: Points, candidates: Sequence[tuple[str, str]],
     return with_verdict(replace(primary, alternatives=tuple(alts), skipped=tuple(skipped)))
 
 
+def _selection_key(law: Law, index: int) -> tuple:
+    """Order of preference of the friction candidates: an exact fit (fewest parameters first),
+    then the least AICc (+inf where undefined), then the candidate order."""
+    if law.r2 is not None and 1.0 - law.r2 < EXACT_FIT_1_MINUS_R2:
+        return (0, len(law.params), index)
+    return (1, aicc_of(law), index)
+
+
+def fit_friction(points: Points, candidates: Sequence[tuple[str, str]],
+                 Rn_crit: float = RN_CRIT, forced: bool = False) -> Law:
+    """Fit a wall friction law (tan phi_w against R_n): every candidate (form, domain), the
+    primary chosen by AICc (:func:`_selection_key`) unless ``forced`` (the first candidate,
+    asked for by name, must fit and is the law); the others are its alternatives, and the law
+    carries its verdict.  Raises :class:`LawsError` when no candidate can be fitted."""
+    fits, skipped = [], []
+    for i, (f, d) in enumerate(candidates):
+        try:
+            fits.append((i, fit_law(points, f, d, Rn_crit)))
+        except LawsError as exc:
+            if forced and i == 0:
+                raise
+            skipped.append({"form": f, "domain": d, "reason": str(exc)})
+    if not fits:
+        raise LawsError(f"no form of {points.quantity} could be fitted: "
+                        + "; ".join(f"{s['form']}: {s['reason']}" for s in skipped))
+    best = fits[0] if forced else min(fits, key=lambda t: _selection_key(t[1], t[0]))
+    alts = tuple(law for i, law in fits if i != best[0])
+    return with_verdict(replace(best[1], alternatives=alts, skipped=tuple(skipped)))
+
+
 def check_forms(forms: Mapping[str, str]) -> None:
-    """Raise LawsError unless ``forms`` maps A/B/C to known "form" or "form:domain"."""
+    """Raise LawsError unless ``forms`` maps A/B/C/phi_w/phi_w_peak to known "form" or
+    "form:domain"."""
     for q, f in forms.items():
-        if q not in QUANTITIES:
-            raise LawsError(f"unknown quantity {q!r} in forms; known: A, B, C")
+        if q not in ALL_QUANTITIES:
+            raise LawsError(f"unknown quantity {q!r} in forms; known: "
+                            f"{', '.join(ALL_QUANTITIES)}")
         _candidates(q, f)
 
 
@@ -183,18 +217,36 @@ def fit_points(points: Mapping[str, Points], Rn_crit: float = RN_CRIT,
                forms: Mapping[str, str] | None = None,
                provenance: Mapping | None = None) -> "Laws":
     """Fit A, B and C from per-quantity points; ``forms`` picks the primary form of
-    each quantity as "form" or "form:domain" (default: the paper's forms, interface)."""
+    each quantity as "form" or "form:domain" (default: the paper's forms, interface).
+
+    The friction laws (``phi_w``, ``phi_w_peak``) are fitted when ``points`` holds them
+    (:func:`fit_friction`: the form of least AICc unless ``forms`` names one).  One that cannot
+    be fitted is left out (no friction law) with the reason in ``provenance["not_fitted"]``,
+    unless ``forms`` asked for it, which raises."""
     if not (isinstance(Rn_crit, (int, float)) and math.isfinite(Rn_crit) and Rn_crit > 0):
         raise LawsError(f"Rn_crit must be a number > 0; got {Rn_crit!r}")
     forms = dict(forms or {})
     check_forms(forms)
     laws = {q: fit_quantity(points[q], _candidates(q, forms.get(q)), Rn_crit)
             for q in QUANTITIES}
+    not_fitted = {}
+    for q in FRICTION:
+        laws[q] = None
+        if q not in points:
+            continue
+        try:
+            laws[q] = fit_friction(points[q], _candidates(q, forms.get(q)), Rn_crit,
+                                   forced=q in forms)
+        except LawsError as exc:
+            if q in forms:
+                raise
+            not_fitted[q] = str(exc)
     prov = {"tool": _tool_version(),
             "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             **dict(provenance or {})}
-    return Laws(A=laws["A"], B=laws["B"], C=laws["C"], Rn_crit=float(Rn_crit),
-                provenance=prov)
+    if not_fitted:
+        prov["not_fitted"] = not_fitted
+    return Laws(**laws, Rn_crit=float(Rn_crit), provenance=prov)
 
 
 def points_from_stats(runs: Sequence, Rn_crit: float = RN_CRIT) -> dict[str, Points]:
@@ -257,6 +309,30 @@ def points_from_stats(runs: Sequence, Rn_crit: float = RN_CRIT) -> dict[str, Poi
                 raise LawsError(f"{bad[0]}: {q}_err = 0 cannot weight the fit (give a "
                                 f"positive standard error or none)")
         out[q] = Points(q, Rn, val, err)
+    out.update(friction_points(runs))
+    return out
+
+
+def _tan_points(q: str, Rn, deg, err_deg=None) -> Points:
+    """tan phi points from angles [deg]; a standard error of phi [deg] becomes that of tan phi
+    (d tan phi = sec² phi d phi, phi in radians)."""
+    phi = np.radians(np.asarray(deg, float))
+    err = None if err_deg is None else np.radians(np.asarray(err_deg, float)) / np.cos(phi) ** 2
+    return Points(q, np.asarray(Rn, float), np.tan(phi), err)
+
+
+def friction_points(runs: Sequence) -> dict[str, Points]:
+    """tan phi_w,res (``phi_w``) and tan phi_w,peak (``phi_w_peak``) of each run, from the
+    stats.json results ``phi_res_deg`` / ``phi_peak_deg`` (and their ``_err``, all or none)."""
+    out = {}
+    Rn = [s.Rn for s in runs]
+    for q, key in FRICTION_SOURCES.items():
+        errs = [s.err(key) for s in runs]
+        if any(e is not None for e in errs) and not all(e is not None and e > 0 for e in errs):
+            raise LawsError(f"{key}_err must be > 0 in all runs or given in none (to weight the "
+                            f"{q} fit)")
+        out[q] = _tan_points(q, Rn, [s.value(key) for s in runs],
+                             errs if all(e is not None for e in errs) else None)
     return out
 
 
@@ -272,13 +348,17 @@ def fit_laws(runs: Sequence, Rn_crit: float = RN_CRIT,
 
 
 def paper_points(model: str = "clumps") -> dict[str, Points]:
-    """The paper's reported A (Table 3), B (section 4.2.2) and C (section 4.2.5) points."""
+    """The paper's reported A (Table 3), B (section 4.2.2) and C (section 4.2.5) points, and
+    tan phi_w,res / tan phi_w,peak from Table 2."""
     out = {}
     for q in QUANTITIES:
         pts = reference.points(q, model)
         if not pts:
             raise LawsError(f"the paper reports no {q} values for {model}")
         out[q] = Points(q, np.array([p[0] for p in pts]), np.array([p[1] for p in pts]))
+    for q, key in FRICTION_SOURCES.items():
+        pts = reference.points(key, model)
+        out[q] = _tan_points(q, [p[0] for p in pts], [p[1] for p in pts])
     return out
 
 
@@ -287,5 +367,6 @@ def fit_paper(Rn_crit: float = RN_CRIT, forms: Mapping[str, str] | None = None,
     """Fit the laws to the paper's own reported values (clumps by default)."""
     prov = {"source": "paper", "model": model, "Rn_crit": float(Rn_crit), "runs": [],
             "data": "Table 3 (A), section 4.2.2 slip percentages (B), section 4.2.5 "
-                    "(C at R_n = 2, 0.1, 0.01)", "reference": reference.CITATION}
+                    "(C at R_n = 2, 0.1, 0.01), Table 2 (phi_w,res, phi_w,max)",
+            "reference": reference.CITATION}
     return fit_points(paper_points(model), Rn_crit, forms, prov)

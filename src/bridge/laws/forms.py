@@ -1,4 +1,5 @@
-"""Law forms of A, B, C against R_n (eqs 7-9 and the alternatives compared by AIC)."""
+"""Law forms of A, B, C against R_n (eqs 7-9 and the alternatives compared by AIC) and of the
+wall friction tan(phi_w) (residual and peak, paper Table 2)."""
 from __future__ import annotations
 
 import math
@@ -9,10 +10,16 @@ import numpy as np
 
 from .. import reference
 
-__all__ = ["LawsError", "QUANTITIES", "DOMAINS", "RN_CRIT", "FULLY_ROUGH", "Form", "FORMS",
-           "PAPER_FORMS", "DEFAULT_CANDIDATES", "get_form"]
+__all__ = ["LawsError", "QUANTITIES", "FRICTION", "ALL_QUANTITIES", "DOMAINS", "RN_CRIT",
+           "FULLY_ROUGH", "Form", "FORMS", "PAPER_FORMS", "DEFAULT_CANDIDATES",
+           "FRICTION_SOURCES", "get_form"]
 
 QUANTITIES = ("A", "B", "C")
+#: The wall friction laws, y = tan(phi_w) against R_n: residual (the FE's limit) and peak.
+FRICTION = ("phi_w", "phi_w_peak")
+ALL_QUANTITIES = QUANTITIES + FRICTION
+#: The stats.json result each friction law is fitted to (degrees; the law is in tan phi_w).
+FRICTION_SOURCES = {"phi_w": "phi_res_deg", "phi_w_peak": "phi_peak_deg"}
 DOMAINS = ("interface", "all")
 RN_CRIT = reference.RN_CRIT
 FULLY_ROUGH = {"u": 0.0, "v": 0.0, "omega": 0.0}
@@ -65,6 +72,46 @@ def _inv_power(Rn, c, p):
         return c * np.power(Rn, -p)
 
 
+# The friction forms: tan phi_w between t0 (the grain-wall friction of a smooth wall, R_n -> 0)
+# and a plateau t1 (the sand's own residual friction: above R_crit the shear zone forms inside
+# the sand, away from the wall).  docs/bridge.md, "The wall friction laws".
+def _ramp(Rn, t0, t1, rn_crit):
+    return t0 + (t1 - t0) * np.minimum(np.asarray(Rn, float) / rn_crit, 1.0)
+
+
+def _ramp_r(Rn, t0, t1, r):
+    return t0 + (t1 - t0) * np.minimum(np.asarray(Rn, float) / r, 1.0)
+
+
+def _tanh(Rn, t0, t1, r):
+    return t0 + (t1 - t0) * np.tanh(np.asarray(Rn, float) / r)
+
+
+def _hill_sat(Rn, t0, t1, r, n):
+    q = np.power(np.asarray(Rn, float) / r, n)
+    return t0 + (t1 - t0) * q / (1.0 + q)
+
+
+def _p0_sat(x, y):                   # t0 at the smoothest wall, t1 at the roughest
+    o = np.argsort(x)
+    return (float(y[o[0]]), float(y[o[-1]]))
+
+
+def _p0_sat_r(x, y):
+    return (*_p0_sat(x, y), 0.3)
+
+
+def _p0_hill_sat(x, y):
+    return (*_p0_sat(x, y), 0.3, 2.0)
+
+
+#: tan phi_w bounds: 0 <= t <= TAN_MAX (tan 85 deg; a wall friction angle near 90 deg is a
+#: unit slip, e.g. radians given as degrees).
+TAN_MAX = 11.43
+#: Scale r of the saturating forms: (R_MIN, R_MAX); R_n spans 0.01-2 in the paper.
+R_MIN, R_MAX = 1e-4, 100.0
+
+
 @dataclass(frozen=True)
 class Form:
     """A law family y = func(R_n, *params) for one quantity."""
@@ -78,9 +125,16 @@ class Form:
     p0: Callable             #: (Rn, y) -> initial guess
     source: str = "alternative"
     singular_at_zero: bool = False   #: y -> inf as Rn -> 0 (C forms)
+    uses_rn_crit: bool = False       #: func takes the laws' R_crit as a keyword (ramp)
 
-    def expression(self, params: Mapping[str, float]) -> str:
-        return self.template.format(**params)
+    def curve(self, Rn_crit: float = RN_CRIT) -> Callable:
+        """y = f(R_n, *params), with R_crit bound for the forms that use it."""
+        if not self.uses_rn_crit:
+            return self.func
+        return lambda Rn, *p: self.func(Rn, *p, rn_crit=Rn_crit)
+
+    def expression(self, params: Mapping[str, float], Rn_crit: float = RN_CRIT) -> str:
+        return self.template.format(**params, Rn_crit=Rn_crit)
 
 
 _INF = np.inf
@@ -115,6 +169,33 @@ FORMS: dict[str, dict[str, Form]] = {
     },
 }
 
+
+def _friction_forms(q: str) -> dict[str, Form]:
+    t = "tan(phi_w)" if q == "phi_w" else "tan(phi_w,peak)"
+    tb = ((0.0, 0.0), (TAN_MAX, TAN_MAX))
+    return {
+        "ramp": Form(q, "ramp", ("t0", "t1"), _ramp,
+                     f"{t} = t0 + (t1 - t0)*min(Rn/Rn_crit, 1)",
+                     f"{t} = {{t0:.4g}} + ({{t1:.4g}} - {{t0:.4g}})*min(Rn/{{Rn_crit:g}}, 1)",
+                     tb, _p0_sat, uses_rn_crit=True),
+        "tanh": Form(q, "tanh", ("t0", "t1", "r"), _tanh, f"{t} = t0 + (t1 - t0)*tanh(Rn/r)",
+                     f"{t} = {{t0:.4g}} + ({{t1:.4g}} - {{t0:.4g}})*tanh(Rn/{{r:.4g}})",
+                     ((0.0, 0.0, R_MIN), (TAN_MAX, TAN_MAX, R_MAX)), _p0_sat_r),
+        "ramp_r": Form(q, "ramp_r", ("t0", "t1", "r"), _ramp_r,
+                       f"{t} = t0 + (t1 - t0)*min(Rn/r, 1)",
+                       f"{t} = {{t0:.4g}} + ({{t1:.4g}} - {{t0:.4g}})*min(Rn/{{r:.4g}}, 1)",
+                       ((0.0, 0.0, R_MIN), (TAN_MAX, TAN_MAX, R_MAX)), _p0_sat_r),
+        "hill": Form(q, "hill", ("t0", "t1", "r", "n"), _hill_sat,
+                     f"{t} = t0 + (t1 - t0)*(Rn/r)^n/(1 + (Rn/r)^n)",
+                     f"{t} = {{t0:.4g}} + ({{t1:.4g}} - {{t0:.4g}})*(Rn/{{r:.4g}})^{{n:.4g}}"
+                     f"/(1 + (Rn/{{r:.4g}})^{{n:.4g}})",
+                     ((0.0, 0.0, R_MIN, 0.1), (TAN_MAX, TAN_MAX, R_MAX, 20.0)), _p0_hill_sat),
+    }
+
+
+for _q in FRICTION:
+    FORMS[_q] = _friction_forms(_q)
+
 #: The paper's forms (eqs 7-9), the default primary laws.
 PAPER_FORMS = {"A": "linear", "B": "linear", "C": "inverse"}
 
@@ -125,12 +206,16 @@ DEFAULT_CANDIDATES = {
           ("hill", "all")),
     "C": (("inverse", "interface"), ("power", "interface"), ("inverse", "all"),
           ("power", "all")),
+    # the friction laws: no paper equation, so the primary is the candidate of least AICc
+    # (bridge.laws.fit.fit_friction); every form over all R_n (the plateau lies above R_crit)
+    **{q: (("ramp", "all"), ("tanh", "all"), ("ramp_r", "all"), ("hill", "all"))
+       for q in FRICTION},
 }
 
 
 def get_form(quantity: str, name: str) -> Form:
     if quantity not in FORMS:
-        raise LawsError(f"unknown quantity {quantity!r}; known: A, B, C")
+        raise LawsError(f"unknown quantity {quantity!r}; known: {', '.join(ALL_QUANTITIES)}")
     if name not in FORMS[quantity]:
         raise LawsError(f"unknown form {name!r} for {quantity}; known: "
                         f"{', '.join(FORMS[quantity])}")

@@ -1,4 +1,5 @@
-"""One fitted law (:class:`Law`), the set A, B, C (:class:`Laws`) and ``laws.json``."""
+"""One fitted law (:class:`Law`), the set A, B, C and the wall friction laws (:class:`Laws`) and
+``laws.json``."""
 from __future__ import annotations
 
 import json
@@ -14,13 +15,15 @@ from dembc_common.files import atomic_write_text, read_json
 from dembc_common.validate import check_number, check_schema
 
 from .. import reference
-from .forms import DOMAINS, FORMS, FULLY_ROUGH, QUANTITIES, RN_CRIT, Form, LawsError, get_form
+from .forms import (DOMAINS, FORMS, FRICTION, FULLY_ROUGH, QUANTITIES, RN_CRIT, Form, LawsError,
+                    get_form)
 
 __all__ = ["SCHEMA", "SCHEMA_VERSION", "Law", "Laws", "dumps_evaluation"]
 
 SCHEMA = "dembc.laws"
 #: 2: each law carries its fit verdict ("usable", "problems"); version-1 files are read, their
-#: laws unchecked (usable None).
+#: laws unchecked (usable None).  The friction laws "phi_w", "phi_w_peak" are optional keys of
+#: version 2 (a file without them has no friction law: the FE runs without a wall limit).
 SCHEMA_VERSION = 2
 
 
@@ -59,19 +62,20 @@ class Law:
 
     @property
     def expression(self) -> str:
-        return self.spec.expression(self.params)
+        return self.spec.expression(self.params, self.Rn_crit)
 
     def raw(self, Rn):
         """The law value at Rn (scalar or array), unclamped; inf where singular."""
         x = np.asarray(Rn, dtype=float)
-        y = self.spec.func(x, *(self.params[p] for p in self.spec.params))
+        y = self.spec.curve(self.Rn_crit)(x, *(self.params[p] for p in self.spec.params))
         y = np.asarray(y, dtype=float)
         if self.spec.singular_at_zero:          # 0 * inf -> inf: the Rn -> 0 limit
             y = np.where((x == 0.0) & np.isnan(y), np.inf, y)
         return float(y) if y.ndim == 0 else y
 
     def __call__(self, Rn):
-        """The law value, clamped to its physical range (A >= 0, 0 <= B <= 1, C >= 0)."""
+        """The law value, clamped to its physical range (A >= 0, 0 <= B <= 1, C >= 0,
+        tan phi_w >= 0)."""
         y = self.raw(Rn)
         hi = 1.0 if self.quantity == "B" else np.inf
         y = np.clip(y, 0.0, hi)
@@ -110,19 +114,32 @@ def _check_Rn(Rn) -> float:
 
 @dataclass(frozen=True)
 class Laws:
-    """A(R_n), B(R_n), C(R_n), the fully rough threshold and where they came from."""
+    """A(R_n), B(R_n), C(R_n), the fully rough threshold and where they came from; optionally
+    the wall friction laws tan phi_w,res(R_n) (``phi_w``, the FE's wall limit) and
+    tan phi_w,peak(R_n) (``phi_w_peak``, for comparison only).  None: no friction law."""
     A: Law
     B: Law
     C: Law
     Rn_crit: float = RN_CRIT
     provenance: Mapping = field(default_factory=dict)
+    phi_w: Law | None = None
+    phi_w_peak: Law | None = None
 
-    def law(self, quantity: str) -> Law:
-        return {"A": self.A, "B": self.B, "C": self.C}[quantity]
+    def law(self, quantity: str) -> Law | None:
+        """The law of ``quantity`` (A, B, C, phi_w, phi_w_peak); None: no such friction law."""
+        return {"A": self.A, "B": self.B, "C": self.C, "phi_w": self.phi_w,
+                "phi_w_peak": self.phi_w_peak}[quantity]
 
     def unusable(self, quantities=QUANTITIES) -> list[Law]:
-        """The laws among ``quantities`` whose verdict is "not usable"."""
-        return [self.law(q) for q in quantities if self.law(q).usable is False]
+        """The laws among ``quantities`` whose verdict is "not usable" (absent ones skipped)."""
+        return [self.law(q) for q in quantities
+                if self.law(q) is not None and self.law(q).usable is False]
+
+    def phi_w_deg(self, Rn: float) -> float | None:
+        """The residual wall friction angle phi_w = atan(law(R_n)) [deg]; None without a law."""
+        if self.phi_w is None:
+            return None
+        return math.degrees(math.atan(self.phi_w(_check_Rn(Rn))))
 
     def regime(self, Rn: float) -> str:
         """"fully_rough" for R_n >= Rn_crit, else "interface"."""
@@ -134,23 +151,31 @@ class Laws:
         return all(l.Rn_range[0] <= Rn <= l.Rn_range[1] for l in (self.A, self.B, self.C))
 
     def evaluate(self, Rn: float) -> dict:
-        """{"Rn", "A", "B", "C", "regime"} at Rn.
+        """{"Rn", "A", "B", "C", "regime", "phi_w_deg"} at Rn.
 
         Interface regime (R_n < Rn_crit): A >= 0 and 0 <= B <= 1 (clamped law
         values); C is the law value, ``float("inf")`` at R_n = 0 for c/R_n-type forms.
         Fully rough (R_n >= Rn_crit): A = 0 and B = 0 (omega = u = v = 0 at the wall);
         C is the (extrapolated) law value, for information only: the FE does not apply
-        it there.  Negative or NaN R_n raises ValueError.
+        it there.  ``phi_w_deg``: the residual wall friction law in degrees (both regimes; the
+        FE's fixed wall does not use it), None when the laws have none.  Negative or NaN R_n
+        raises ValueError.
         """
         Rn = _check_Rn(Rn)
-        C = self.C(Rn)
+        C, phi = self.C(Rn), self.phi_w_deg(Rn)
         if Rn >= self.Rn_crit:
-            return {"Rn": Rn, "A": 0.0, "B": 0.0, "C": C, "regime": "fully_rough"}
-        return {"Rn": Rn, "A": self.A(Rn), "B": self.B(Rn), "C": C, "regime": "interface"}
+            return {"Rn": Rn, "A": 0.0, "B": 0.0, "C": C, "regime": "fully_rough",
+                    "phi_w_deg": phi}
+        return {"Rn": Rn, "A": self.A(Rn), "B": self.B(Rn), "C": C, "regime": "interface",
+                "phi_w_deg": phi}
 
     @classmethod
     def paper(cls) -> "Laws":
-        """The paper's eqs 7-9 exactly: A = 0.5 R_n, B = 1 - R_n, C = 1/R_n, Rn_crit 0.75."""
+        """The paper's eqs 7-9 exactly: A = 0.5 R_n, B = 1 - R_n, C = 1/R_n, Rn_crit 0.75.
+
+        No friction law (``phi_w`` None): the paper proposes no equation for phi_w(R_n), and
+        Table 2 differs between clumps and spheres; ``fit_paper`` fits one to Table 2
+        (docs/bridge.md, "The wall friction laws")."""
         how = "published equation (not fitted)"
         rng = (0.0, reference.RN_CRIT)
         mk = lambda q, f, p: Law(q, f, p, {k: None for k in p}, rng, "interface",
@@ -165,8 +190,10 @@ class Laws:
     # ---- laws.json ------------------------------------------------------------------
     def to_dict(self) -> dict:
         p = Laws.paper()
+        friction = {q: self.law(q).to_dict() for q in FRICTION if self.law(q) is not None}
         return {"schema": SCHEMA, "schema_version": SCHEMA_VERSION,
                 "A": self.A.to_dict(), "B": self.B.to_dict(), "C": self.C.to_dict(),
+                **friction,
                 "Rn_crit": self.Rn_crit, "fully_rough": dict(FULLY_ROUGH),
                 "provenance": dict(self.provenance),
                 "paper": {**{q: {"form": p.law(q).form, "expression": p.law(q).expression,
@@ -288,6 +315,9 @@ def _parse_laws(data: Any, source: str) -> Laws:
     if fr != FULLY_ROUGH:
         raise _lfail(source, "fully_rough", f"must be {json.dumps(FULLY_ROUGH)}, got {fr!r}")
     laws = {q: _parse_law(data.get(q), q, q, source, float(crit)) for q in QUANTITIES}
+    for q in FRICTION:              # optional: missing or null = no friction law
+        laws[q] = (None if data.get(q) is None
+                   else _parse_law(data[q], q, q, source, float(crit)))
     prov = data.get("provenance", {})
     if not isinstance(prov, dict):
         raise _lfail(source, "provenance", "must be an object")

@@ -11,7 +11,9 @@ with any problem is not usable.  The rules, each with its threshold:
 * C only: a coefficient c <= 0, or points with C <= 0 left out of the fit (the mean wall
   moment m' is near zero and changes sign, so C = t' d50/m' is not determined there).
 
-The verdict is computed from the fitted numbers only: it changes no fit.
+The same rules judge the wall friction laws (``phi_w``, ``phi_w_peak``), whose primary is the
+form of least AICc (so the AICc rule acts only on a form asked for by name).  The verdict is
+computed from the fitted numbers only: it changes no fit.
 """
 from __future__ import annotations
 
