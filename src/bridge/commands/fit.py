@@ -34,6 +34,9 @@ def add_arguments(parser) -> None:
                         help="stats.json files or run folders holding one")
     parser.add_argument("--paper", action="store_true",
                         help="fit the paper's own clump values (Table 3, section 4.2) instead")
+    parser.add_argument("--strict", action="store_true",
+                        help="exit 1 when any law is not usable (laws.json is still written, "
+                             "marked)")
     parser.add_argument("-o", "--output", default="laws.json",
                         help="laws file to write (default: laws.json)")
     parser.add_argument("--rn-crit", type=float, default=0.75, metavar="RN",
@@ -42,9 +45,6 @@ def add_arguments(parser) -> None:
     parser.add_argument("--form", action="append", default=[], metavar="Q=FORM[:DOMAIN]",
                         help="primary form of a law, e.g. B=hill:all or C=power "
                              "(repeat or comma-separate; default: the paper's forms)")
-    parser.add_argument("--strict", action="store_true",
-                        help="exit 1 when any law is not usable (laws.json is still written, "
-                             "marked)")
 
 
 def parse_forms(items) -> dict:
