@@ -7,8 +7,8 @@ thin layer over these modules, which never import it.  The public names below lo
 module on first use, so ``import bridge`` imports neither ``dem`` nor ``cosserat``.
 
 Modules: ``stats`` (the stats.json contract), ``laws`` (forms, fits, laws.json, fit table),
-``reference`` (the paper's numbers), ``cases`` (case folders, the worker pool), ``fe`` (one
-FE case), ``pipeline`` (sweep -> fit -> FE -> report), ``report`` (figures and tables),
+``reference`` (the paper's numbers), ``cases`` (case folders, the worker pool), ``cluster``
+(the cases on dask.distributed), ``fe`` (one FE case), ``pipeline`` (sweep -> fit -> FE -> report), ``report`` (figures and tables),
 ``triax`` and ``calibrate`` (triaxial runs -> FE material).
 """
 from dembc_common.lazy import lazy_exports
@@ -20,6 +20,7 @@ _PUBLIC = {
     "fit_paper": "laws", "fit_points": "laws", "points_from_stats": "laws",
     "paper_points": "laws", "fit_table": "laws",
     "Case": "cases", "run_case": "cases", "run_cases": "cases", "case_name": "cases",
+    "run_work": "cluster", "parse_scheduler": "cluster",
     "LayerCase": "fe", "run_layer_case": "fe",
     "Settings": "pipeline", "make_settings": "pipeline", "run_pipeline": "pipeline",
     "collect": "report", "write_report": "report",

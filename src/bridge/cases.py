@@ -9,14 +9,16 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 from dembc_common.files import read_json
 
 __all__ = ["MODELS", "case_name", "case_folder", "cases", "parse_dem_name", "parse_fe_name",
-           "check_case_config", "recorded_threads", "case_threads", "last_u_x", "Case",
-           "CaseResult", "run_case", "watch_parent", "run_cases", "PROGRESS_EVERY"]
+           "check_case_config", "recorded_threads", "case_threads", "with_threads", "last_u_x",
+           "Case", "CaseResult", "numba_pool_at_least", "run_case", "Progress",
+           "watch_parent", "run_cases", "PROGRESS_EVERY"]
 
 MODELS = ("clumps", "spheres")
 
@@ -85,6 +87,19 @@ def case_threads(ov: dict, jobs: int) -> int:
     return int(ov.get("threads") or 0) or max(1, (os.cpu_count() or 1) // jobs)
 
 
+def with_threads(ov: dict, threads_per_case: int | None) -> dict:
+    """``ov`` with ``threads`` set from ``--threads-per-case`` (the same parameter as
+    ``--set threads=N``: giving both with different values is refused, one line)."""
+    if threads_per_case is None:
+        return ov
+    if not (isinstance(threads_per_case, int) and threads_per_case >= 1):
+        raise ValueError(f"--threads-per-case {threads_per_case}: must be an integer >= 1")
+    if ov.get("threads") not in (None, threads_per_case):
+        raise ValueError(f"--threads-per-case {threads_per_case} conflicts with threads = "
+                         f"{ov['threads']} (--set or --config): give it once")
+    return dict(ov, threads=threads_per_case)
+
+
 def last_u_x(folder: Path) -> float | None:
     """u_x [m] of the last complete row of a case's history.csv, or None (progress lines)."""
     p = Path(folder) / "history.csv"
@@ -136,18 +151,33 @@ class CaseResult:
     elapsed_s: float
 
 
+def numba_pool_at_least(threads: int) -> None:
+    """Before numba's first import in this process: its thread pool gets at least
+    ``threads`` threads (``NUMBA_NUM_THREADS``).  Numba fixes the pool size then and fails
+    on the next compilation if the variable changes later, so it is never touched once
+    numba is loaded; the engine sets the threads of each run (``numba.set_num_threads``)."""
+    if "numba" in sys.modules:
+        return
+    try:
+        now = int(os.environ.get("NUMBA_NUM_THREADS") or 0)
+    except ValueError:
+        now = 0
+    if now < threads:
+        os.environ["NUMBA_NUM_THREADS"] = str(threads)
+
+
 def run_case(model, rn, folder, preset, ov, threads) -> tuple:
     """One shear test in this process (resuming an unfinished folder), its log in
     ``<folder>/run.log``; errors are returned as text (traceback in ``<folder>/error.txt``)
     so that one failing case does not stop the others.  Returns (folder, stats, error)."""
-    os.environ["NUMBA_NUM_THREADS"] = str(threads)
+    numba_pool_at_least(threads)
     import traceback
 
     from dem.scenarios.shear_box import make_config, run_shear
 
+    os.makedirs(folder, exist_ok=True)          # error.txt goes there, whatever fails
     try:
         cfg = make_config(preset, rn, model, dict(ov, threads=threads))
-        os.makedirs(folder, exist_ok=True)
         with open(os.path.join(folder, "run.log"), "a") as logf:
             def log(*a):
                 print(*a, file=logf, flush=True)
@@ -179,12 +209,57 @@ def watch_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
+class Progress:
+    """What each case of a run is doing (queued, running, done, failed) and the lines that
+    say so: "running" only when a worker reports that the case really started, and after
+    every finished case the summary ``done / running / queued / failed``.  Shared by the
+    local pool and the dask scheduler (:mod:`bridge.cluster`)."""
+
+    def __init__(self, work: list[Case], log):
+        self.cases = {c.folder: c for c in work}
+        self.state = {c.folder: "queued" for c in work}
+        self.log = log
+
+    def count(self, state: str) -> int:
+        return sum(1 for v in self.state.values() if v == state)
+
+    def started(self, folder: str, where: str = "") -> None:
+        """A worker started ``folder``'s case; "running" is logged the first time."""
+        if self.state.get(folder) == "queued":
+            self.state[folder] = "running"
+            self.log(f"dem  {os.path.basename(folder)}: running{where}")
+
+    def queued(self, folder: str) -> None:
+        """The case waits for a worker again (resubmitted after a failed attempt)."""
+        self.state[folder] = "queued"
+
+    def finished(self, folder: str, ok: bool) -> None:
+        self.state[folder] = "done" if ok else "failed"
+        self.log(self.summary())
+
+    def summary(self) -> str:
+        return (f"dem  {self.count('done')} done, {self.count('running')} running, "
+                f"{self.count('queued')} queued, {self.count('failed')} failed "
+                f"(of {len(self.state)})")
+
+    def running_line(self) -> str:
+        """u_x reached by each running case, then the summary (the periodic progress line)."""
+        parts = []
+        for folder, c in self.cases.items():
+            if self.state[folder] == "running":
+                u = last_u_x(Path(folder))
+                total = f"/{c.u_max * 1e3:.2f}" if c.u_max else ""
+                parts.append(f"{c.name} u_x = {'-' if u is None else f'{u * 1e3:.2f}'}{total} mm")
+        return "dem  " + "".join(p + "; " for p in parts) + self.summary()[5:]
+
+
 _EVENTS = None   # in a worker: the queue of (kind, value) events read by the pool
 
 
-def _init_worker(parent_pid: int, events) -> None:
+def _init_worker(parent_pid: int, events, numba_threads: int = 0) -> None:
     global _EVENTS
     _EVENTS = events
+    numba_pool_at_least(numba_threads)      # the largest thread count of the cases
     watch_parent(parent_pid)
     events.put(("pid", os.getpid()))
 
@@ -208,21 +283,25 @@ INTERRUPT_GRACE_S = 3.0
 def run_cases(work: list[Case], jobs: int, *, on_done, log=print, runner=None,
               progress_every: float = PROGRESS_EVERY) -> None:
     """Run ``work`` in ``jobs`` spawned worker processes (each case with its own numba thread
-    count), calling ``on_done(CaseResult)`` as each finishes and logging "running" when a case
-    really starts (a worker says so; a queued case is counted as queued) and, every
-    ``progress_every`` s, the u_x reached by each running case.
+    count), calling ``on_done(CaseResult)`` as each finishes, then logging the summary
+    (done / running / queued / failed); "running" is logged when a case really starts (a
+    worker says so; a case waiting for a worker is queued) and, every ``progress_every`` s,
+    the u_x reached by each running case.
 
     ``runner(model, rn, folder, preset, ov, threads) -> (folder, stats, error)`` runs the
     cases in this process one after the other instead (tests).  On an exception (Ctrl-C)
     queued cases are dropped and the workers get :data:`INTERRUPT_GRACE_S` to checkpoint."""
     import time
 
+    progress = Progress(work, log)
     if runner is not None:
         for c in work:
-            log(f"dem  {c.name}: running ({c.preset} preset, {c.threads} thread(s))")
+            progress.started(c.folder, f" ({c.preset} preset, {c.threads} thread(s))")
             t0 = time.time()
-            on_done(CaseResult(*runner(c.model, c.rn, c.folder, c.preset, c.overrides,
-                                       c.threads), time.time() - t0))
+            res = CaseResult(*runner(c.model, c.rn, c.folder, c.preset, c.overrides, c.threads),
+                             time.time() - t0)
+            on_done(res)
+            progress.finished(c.folder, res.error is None)
         return
     if not work:
         return
@@ -235,47 +314,37 @@ def run_cases(work: list[Case], jobs: int, *, on_done, log=print, runner=None,
     log(f"dem  {len(work)} case(s) to run, {jobs} at a time "
         f"({', '.join(c.name for c in work)}); per-case logs in <case>/run.log")
     pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
-                                  initargs=(os.getpid(), events))
-    pids, started = set(), set()
+                                  initargs=(os.getpid(), events, max(c.threads for c in work)))
+    pids = set()
     try:
         futs = {pool.submit(_pool_task, c): c for c in work}
         pending, last = set(futs), time.time()
         while pending:
             finished, pending = cf.wait(pending, timeout=1.0, return_when=cf.FIRST_COMPLETED)
-            _drain(events, pids, started, log)
+            _drain(events, pids, progress)
             for f in finished:
-                on_done(f.result())
+                res = f.result()
+                on_done(res)
+                progress.finished(res.folder, res.error is None)
             if time.time() - last >= progress_every and pending:
                 last = time.time()
-                log(_progress_line([futs[f] for f in pending], started))
+                log(progress.running_line())
     except BaseException:
-        _interrupt(pool, events, pids, started, log)
+        _interrupt(pool, events, pids)
         raise
     pool.shutdown(wait=True)
 
 
-def _drain(events, pids: set, started: set, log) -> None:
+def _drain(events, pids: set, progress: Progress | None) -> None:
     while not events.empty():
         kind, value = events.get()
         if kind == "pid":
             pids.add(value)
-        elif kind == "start" and value not in started:
-            started.add(value)
-            log(f"dem  {os.path.basename(value)}: running")
+        elif kind == "start" and progress is not None:
+            progress.started(value)
 
 
-def _progress_line(pending: list[Case], started: set) -> str:
-    parts = []
-    for c in pending:
-        if c.folder in started:
-            u = last_u_x(Path(c.folder))
-            total = f"/{c.u_max * 1e3:.2f}" if c.u_max else ""
-            parts.append(f"{c.name} u_x = {'-' if u is None else f'{u * 1e3:.2f}'}{total} mm")
-    queued = sum(1 for c in pending if c.folder not in started)
-    return "dem  " + "; ".join(parts) + (f"; {queued} queued" if queued else "")
-
-
-def _interrupt(pool, events, pids: set, started: set, log) -> None:
+def _interrupt(pool, events, pids: set) -> None:
     """Ctrl-C reaches the workers too (they checkpoint and stop); a signal sent to this
     process alone is passed on after a grace period, and queued cases are dropped."""
     import signal
@@ -283,7 +352,7 @@ def _interrupt(pool, events, pids: set, started: set, log) -> None:
 
     pool.shutdown(wait=False, cancel_futures=True)
     deadline = time.time() + INTERRUPT_GRACE_S
-    _drain(events, pids, started, lambda *a: None)
+    _drain(events, pids, None)
     while time.time() < deadline and any(_alive(p) for p in pids):
         time.sleep(0.1)
     for p in pids:

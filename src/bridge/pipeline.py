@@ -28,7 +28,8 @@ redoes nothing that finished:
 * report: ``report.md`` newer than every file it reads (``bridge.report.up_to_date``).
 
 The DEM cases run in spawned worker processes (``--jobs`` at a time, cores/jobs numba
-threads each, through :func:`bridge.cases.run_cases`, the pool ``dembc sweep`` uses too); a
+threads each, through :func:`bridge.cases.run_cases`, the pool ``dembc sweep`` uses too), or
+as tasks of a dask.distributed scheduler with ``--scheduler`` (:mod:`bridge.cluster`); a
 worker ends itself when the pipeline process disappears, so a killed pipeline leaves no
 orphan writing into a case folder.  The FE cases run in this process through
 :func:`bridge.fe.run_layer_case` (the code path of ``dembc layer``), with the layer height,
@@ -49,8 +50,9 @@ from pathlib import Path
 
 from dembc_common.files import atomic_write_json, read_json, sha256
 
-from .cases import (Case, case_name, case_threads, cases, check_case_config, parse_dem_name,
-                    parse_fe_name, recorded_threads, run_cases)
+from .cases import (Case, case_name, cases, check_case_config, parse_dem_name, parse_fe_name,
+                    recorded_threads)
+from .cluster import run_work
 from .fe import LayerCase, UnusableLawError, run_layer_case
 
 __all__ = ["Settings", "make_settings", "run_pipeline", "Summary", "StageLog", "DEFAULTS",
@@ -90,6 +92,7 @@ class Settings:
     material: str = "auto"                          #: auto | plastic | elastic | FILE
     rn_crit: float = 0.75
     dem: str | None = None                          #: an existing sweep folder for OUT/dem
+    scheduler: str | None = None                    #: --scheduler (bridge.cluster); None: pool
 
     @property
     def root(self) -> Path:
@@ -105,9 +108,14 @@ class Settings:
 
 
 def make_settings(out, preset="quick", rns=None, models=None, jobs=1, overrides=None,
-                  fe_bc="kinematic", material="auto", rn_crit=0.75, dem=None) -> Settings:
-    """Validate the options (ValueError with one line) and fill the preset's defaults."""
+                  fe_bc="kinematic", material="auto", rn_crit=0.75, dem=None,
+                  scheduler=None) -> Settings:
+    """Validate the options (ValueError with one line) and fill the preset's defaults.
+    ``scheduler``: the DEM cases go to dask.distributed (``bridge.cluster``; ``--jobs``
+    is then the workers' business and must stay 1)."""
     from dem.scenarios.shear_box import PRESETS
+
+    from .cluster import parse_scheduler
 
     if preset not in PRESETS:
         raise ValueError(f"--preset {preset!r} is unknown; valid: {', '.join(PRESETS)}")
@@ -128,6 +136,11 @@ def make_settings(out, preset="quick", rns=None, models=None, jobs=1, overrides=
     models = tuple(dict.fromkeys(models))
     if not (isinstance(jobs, int) and jobs >= 1):
         raise ValueError(f"--jobs {jobs}: must be an integer >= 1")
+    if scheduler is not None:
+        scheduler = str(parse_scheduler(scheduler))
+        if jobs != 1:
+            raise ValueError("--jobs is for the local pool; with --scheduler the workers run "
+                             "the cases (local:N runs N at a time)")
     if fe_bc not in FE_BC:
         raise ValueError(f"--fe-bc {fe_bc!r}: valid: {', '.join(FE_BC)}")
     if not (math.isfinite(rn_crit) and rn_crit > 0):
@@ -146,7 +159,7 @@ def make_settings(out, preset="quick", rns=None, models=None, jobs=1, overrides=
         dem = os.fspath(dem)
     s = Settings(out=os.fspath(out), preset=preset, rns=rns, models=models, jobs=jobs,
                  overrides=dict(overrides or {}), fe_bc=fe_bc, material=material,
-                 rn_crit=float(rn_crit), dem=dem)
+                 rn_crit=float(rn_crit), dem=dem, scheduler=scheduler)
     dem_configs(s)                      # every case's parameters, checked by type and range
     return s
 
@@ -265,9 +278,10 @@ def dem_configs(s: Settings) -> list:
 
 
 def run_dem(s: Settings, log=print, runner=None) -> StageLog:
-    """Run the unfinished DEM cases.  ``runner(model, rn, folder, preset, ov, threads)``
-    (same signature and result as :func:`bridge.cases.run_case`) runs them in this process,
-    one after the other, instead of the spawned worker pool (used by the tests)."""
+    """Run the unfinished DEM cases: in the worker pool, or on ``s.scheduler`` (one dask
+    task per case, :mod:`bridge.cluster`).  ``runner(model, rn, folder, preset, ov,
+    threads)`` (same signature and result as :func:`bridge.cases.run_case`) runs them in
+    this process, one after the other, instead of the spawned worker pool (tests)."""
     st = StageLog("dem")
     ov = dict(s.overrides)
     todo = []
@@ -279,11 +293,13 @@ def run_dem(s: Settings, log=print, runner=None) -> StageLog:
             todo.append((m, rn, folder, cfg))
     if not todo:
         return st
-    threads = case_threads(ov, s.jobs)
-    # a resumed case keeps its recorded thread count (bit-identical continuation) unless
-    # that would oversubscribe the cores: two 2-thread cases on 2 cores run ~3.5x slower
-    work = [Case(m, rn, str(folder), s.preset, ov, min(recorded_threads(folder) or threads, threads),
-                 cfg.u_max) for m, rn, folder, cfg in todo]
+
+    def make_work(threads):
+        # a resumed case keeps its recorded thread count (bit-identical continuation) unless
+        # that would oversubscribe the cores: two 2-thread cases on 2 cores run ~3.5x slower
+        return [Case(m, rn, str(folder), s.preset, ov,
+                     min(recorded_threads(folder) or threads, threads), cfg.u_max)
+                for m, rn, folder, cfg in todo]
 
     def done(res):
         name = Path(res.folder).name
@@ -298,7 +314,8 @@ def run_dem(s: Settings, log=print, runner=None) -> StageLog:
                 f"{_f(r.get('phi_res_deg'), '.1f')} deg, B = {_f(r.get('B'), '.2f')}, "
                 f"A = {_f(r.get('A'), '.3f')}")
 
-    run_cases(work, s.jobs, on_done=done, log=log, runner=runner)
+    run_work(make_work, ov=ov, jobs=s.jobs, scheduler=s.scheduler, on_done=done, log=log,
+             runner=runner)
     return st
 
 

@@ -69,3 +69,18 @@ def model_list(text: str) -> list[str]:
         if m not in MODELS:
             raise ValueError(f"--model {m!r}: must be clumps or spheres")
     return models
+
+
+def add_distribution_options(p, what: str = "cases") -> None:
+    """``--jobs``, ``--threads-per-case`` and ``--scheduler`` of the commands that run DEM cases
+    (``dembc sweep``, ``dembc pipeline``): the local pool or dask.distributed (docs/cluster.md)."""
+    p.add_argument("--jobs", type=int, default=1,
+                   help=f"{what} run at the same time in the local pool (each gets cores/jobs "
+                        "threads)")
+    p.add_argument("--threads-per-case", type=int, default=None, metavar="N",
+                   help="numba threads of each case (default: cores/jobs; with --scheduler: "
+                        "a worker's cores); the same as --set threads=N")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help=f"run the {what} on dask.distributed: tcp://HOST:PORT, a scheduler "
+                        "file (*.json) or local:N (N local workers); pip install "
+                        "'dembc[cluster]'; docs/cluster.md")

@@ -5,13 +5,16 @@
     dembc pipeline --preset paper -o paper/ --jobs 2             # the paper's box (days)
     dembc pipeline --dem out/dem5 --model clumps,spheres --rn 1,0.5,0.25,0.1,0.01 -o out5/
                                                    # fit, FE and report of an earlier sweep
+    dembc pipeline --preset paper -o /shared/paper --scheduler tcp://head:8786 \
+                   --threads-per-case 16           # the DEM cases on a dask cluster
 
 Stages (each skipped when its output is up to date; rerun the same command after an
 interruption and it carries on where it stopped):
 
   1. DEM   OUT/dem/<model>_rn<R_n>/   one shear test per case (like dembc sweep);
                                      unfinished cases resume from their checkpoint;
-                                     --dem DIR reuses a sweep folder (OUT/dem links to it)
+                                     --dem DIR reuses a sweep folder (OUT/dem links to it);
+                                     --scheduler: one dask task per case (docs/cluster.md)
   2. fit   OUT/laws_<model>.json      from that model's finished runs (like dembc fit);
                                      OUT/fit_<model>.json records the runs and the outcome;
                                      if the fit fails the FE uses eqs 7-9 (the report says so)
@@ -37,6 +40,8 @@ HELP = "DEM sweep -> fit -> FE layers -> report, resumable (quick: ~25 min on 2 
 
 
 def add_arguments(p):
+    from ._options import add_distribution_options
+
     p.add_argument("--preset", default="quick",
                    help="DEM preset: quick (default), paper or tiny")
     p.add_argument("--model", default=None,
@@ -45,8 +50,7 @@ def add_arguments(p):
     p.add_argument("--rn", default=None,
                    help="comma-separated R_n (default: 1,0.5,0.25,0.01 for quick; "
                         "2,1,0.75,0.5,0.25,0.1,0.01 for paper; 1,0.5,0.01 for tiny)")
-    p.add_argument("--jobs", type=int, default=1,
-                   help="DEM cases run at the same time (each gets cores/jobs threads)")
+    add_distribution_options(p, "DEM cases")
     p.add_argument("--config", help="TOML file of shear-test parameters (as dembc shear)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="DEM parameter override (repeatable), e.g. --set threads=1")
@@ -64,6 +68,7 @@ def add_arguments(p):
 
 
 def run(args) -> int:
+    from bridge.cases import with_threads
     from bridge.pipeline import make_settings, run_pipeline
 
     from ._options import float_list, model_list, overrides
@@ -71,9 +76,10 @@ def run(args) -> int:
     rns = None if args.rn is None else float_list(args.rn, "--rn")
     models = None if args.model is None else model_list(args.model)
     ov = overrides(args.config, args.set, explicit={"Rn": "--rn", "model": "--model"})
+    ov = with_threads(ov, args.threads_per_case)
     s = make_settings(args.output, preset=args.preset, rns=rns, models=models, jobs=args.jobs,
-                      overrides=ov, fe_bc=args.fe_bc,
-                      material=args.material, rn_crit=args.rn_crit, dem=args.dem)
+                      overrides=ov, fe_bc=args.fe_bc, material=args.material,
+                      rn_crit=args.rn_crit, dem=args.dem, scheduler=args.scheduler)
     print(f"dembc pipeline: preset {s.preset}, models {','.join(s.models)}, "
           f"R_n {','.join(f'{r:g}' for r in s.rns)} -> {s.out}", flush=True)
     summary = run_pipeline(s, log=lambda *a: print(*a, flush=True))

@@ -2,9 +2,16 @@
 
     dembc sweep --rn 2,1,0.75,0.5,0.25,0.1,0.01 --model clumps,spheres --preset quick -o runs/ --jobs 2
 
+    dembc sweep --rn 1,0.5,0.25 --preset quick -o /shared/runs --scheduler tcp://head:8786 \
+                --threads-per-case 8                     # one dask task per case
+    dembc sweep --rn 1,0.5 --preset tiny -o runs/ --scheduler local:2   # a local dask cluster
+
 Case folders are ``<out>/<model>_rn<R_n>``; finished cases (stats.json present) are
 skipped, interrupted ones resumed; one failing case does not stop the others (its error
-is in ``<case>/error.txt``).  Each job gets cores/jobs numba threads.  Every case's
+is in ``<case>/error.txt``).  Each job gets cores/jobs numba threads (--threads-per-case
+sets them).  With --scheduler the cases run on dask.distributed (pip install
+'dembc[cluster]'; docs/cluster.md): a case whose worker is lost resumes from its
+checkpoint elsewhere, a case failing twice is reported with its log.  Every case's
 configuration is checked before any folder is created.
 """
 from __future__ import annotations
@@ -15,20 +22,23 @@ HELP = "run shear tests for several R_n and models (resumable, parallel jobs)"
 
 
 def add_arguments(p):
+    from ._options import add_distribution_options
+
     p.add_argument("--rn", required=True, help="comma-separated R_n values")
     p.add_argument("--model", default="spheres", help="comma-separated: clumps,spheres")
     p.add_argument("--preset", default="quick")
     p.add_argument("--config", help="TOML file of shear-test parameters")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("-o", "--output", required=True, help="root folder of the case folders")
-    p.add_argument("--jobs", type=int, default=1, help="cases run at the same time")
+    add_distribution_options(p, "cases")
     p.add_argument("--quiet", action="store_true")
 
 
 def run(args) -> int:
     from dem.scenarios.shear_box import make_config
 
-    from bridge.cases import Case, case_threads, cases, check_case_config, run_cases
+    from bridge.cases import Case, cases, check_case_config, with_threads
+    from bridge.cluster import parse_scheduler, run_work
 
     from ._options import float_list, model_list, overrides
     from .shear import summary_line
@@ -37,7 +47,13 @@ def run(args) -> int:
     models = model_list(args.model)
     if args.jobs < 1:
         raise ValueError(f"--jobs {args.jobs} must be >= 1")
+    if args.scheduler is not None:
+        parse_scheduler(args.scheduler)                 # its syntax, before any work
+        if args.jobs != 1:
+            raise ValueError("--jobs is for the local pool; with --scheduler the workers run "
+                             "the cases (local:N runs N at a time)")
     ov = overrides(args.config, args.set, explicit={"Rn": "--rn", "model": "--model"})
+    ov = with_threads(ov, args.threads_per_case)
     todo, done = [], []
     for m, rn, folder in cases(rns, models, args.output):   # validate all, no mixed settings
         cfg = make_config(args.preset, rn, m, ov)
@@ -45,19 +61,21 @@ def run(args) -> int:
         (done if (folder / "stats.json").exists() else todo).append((m, rn, folder, cfg))
     for *_, folder, _ in done:
         print(f"{folder}: finished, skipped")
-    threads = case_threads(ov, args.jobs)
     failed = []
 
     def on_done(res):
         if res.error:
             failed.append(res.folder)
-            print(f"{res.folder}: FAILED: {res.error.splitlines()[0]}")
+            print(f"{res.folder}: FAILED: {res.error.splitlines()[0]}", flush=True)
         else:
-            print(summary_line(res.stats, res.folder))
+            print(summary_line(res.stats, res.folder), flush=True)
 
-    work = [Case(m, rn, os.fspath(folder), args.preset, ov, threads, cfg.u_max)
-            for m, rn, folder, cfg in todo]
-    run_cases(work, args.jobs, on_done=on_done,
-              log=(lambda *a: None) if args.quiet else print)
+    def make_work(threads):
+        return [Case(m, rn, os.fspath(folder), args.preset, ov, threads, cfg.u_max)
+                for m, rn, folder, cfg in todo]
+
+    if todo:                        # nothing to do: no pool, no scheduler contacted
+        run_work(make_work, ov=ov, jobs=args.jobs, scheduler=args.scheduler, on_done=on_done,
+                 log=(lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True)))
     print(f"sweep: {len(done)} skipped, {len(todo) - len(failed)} finished, {len(failed)} failed")
     return 1 if failed else 0
