@@ -107,6 +107,31 @@ def test_the_pipeline_sends_its_unfinished_dem_cases_to_the_scheduler(cluster, r
     same_results(reference, out / "dem")
 
 
+def test_the_pipeline_sends_its_fe_cases_to_the_scheduler(cluster, tmp_path):
+    """The FE stage's cases as dask tasks give the in-process results (result.json equal but
+    for the wall time), each written into its own folder."""
+    from test_report import write_dem_case
+
+    from bridge.pipeline import fit_model, make_settings, run_fe
+
+    results = {}
+    for scheduler in (None, cluster[0].scheduler_address):
+        out = tmp_path / ("dask" if scheduler else "local")
+        for rn in (1.0, 0.5, 0.25):
+            write_dem_case(out / "dem", "spheres", rn, preset_box=(4e-3, 3e-3, 4e-3),
+                           u_max=6e-4, residual=(4e-4, 6e-4))
+        s = make_settings(out, preset="tiny", rns=(1.0, 0.5, 0.25), models=("spheres",),
+                          overrides={"threads": 1}, scheduler=scheduler)
+        fit_model(s, "spheres", log=lambda *a: None)
+        st = run_fe(s, log=lambda *a: None)
+        assert len(st.ran) == 3 and not st.failed
+        results[bool(scheduler)] = {
+            p.parent.name: {k: v for k, v in json.loads(p.read_text()).items()
+                            if k not in ("solver", "versions", "laws")}   # wall time, host, paths
+            for p in sorted((out / "fe").glob("*/result.json"))}
+    assert results[True] == results[False] and len(results[True]) == 3
+
+
 def _worker_pid_of(folder: Path, pids: set) -> int | None:
     """The pid of the worker running ``folder``'s case once it has a checkpoint."""
     if not (folder / "checkpoint.json").exists():

@@ -49,7 +49,7 @@ from dataclasses import dataclass, replace
 from .cases import (PROGRESS_EVERY, Case, CaseResult, Progress, case_threads,
                     numba_pool_at_least, run_case, run_cases)
 
-__all__ = ["RESOURCE", "MAX_ATTEMPTS", "ClusterError", "SchedulerSpec", "parse_scheduler",
+__all__ = ["map_on_scheduler", "RESOURCE", "MAX_ATTEMPTS", "ClusterError", "SchedulerSpec", "parse_scheduler",
            "run_work", "open_scheduler", "start_local_cluster", "run_on_client", "case_task",
            "local_cores"]
 
@@ -147,6 +147,17 @@ def run_work(make_work, *, ov: dict, jobs: int = 1, scheduler=None, on_done, log
     with open_scheduler(parse_scheduler(scheduler), ov, log) as (client, threads):
         run_on_client(client, make_work(threads), on_done=on_done, log=log,
                       progress_every=progress_every)
+
+
+def map_on_scheduler(scheduler, func, items: list, *, log=print) -> list:
+    """``[func(item) for item in items]`` as dask tasks of one core each on ``scheduler``
+    (``--scheduler``), results in the order of ``items`` (small values: the work writes into
+    its own folder).  Used for the pipeline's FE cases, seconds each."""
+    if not items:
+        return []
+    with open_scheduler(parse_scheduler(scheduler), {"threads": 1}, log) as (client, _):
+        futs = client.map(func, items, pure=False, resources={RESOURCE: 1})
+        return client.gather(futs)
 
 
 @contextmanager

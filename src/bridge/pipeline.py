@@ -561,16 +561,32 @@ def run_fe_case(case: FECase) -> tuple[str, str | None]:
     return status, None
 
 
+def timed_fe_case(case: FECase) -> tuple[str, str | None, float]:
+    """:func:`run_fe_case` and its wall time [s] (a dask task with ``--scheduler``)."""
+    t0 = time.time()
+    status, err = run_fe_case(case)
+    return status, err, time.time() - t0
+
+
 def run_fe(s: Settings, log=print) -> StageLog:
+    """The FE cases that are not up to date: in this process, or with ``s.scheduler`` as dask
+    tasks (one core each; each writes only its own folder)."""
     st = StageLog("fe")
+    todo = []
     for case in fe_cases(s):
-        name = case.folder.name
         if _fe_up_to_date(case):
-            st.skipped.append(name)
-            log(f"fe   {name}: result.json up to date, skipped")
-            continue
-        t0 = time.time()
-        status, err = run_fe_case(case)
+            st.skipped.append(case.folder.name)
+            log(f"fe   {case.folder.name}: result.json up to date, skipped")
+        else:
+            todo.append(case)
+    if s.scheduler is None:
+        results = [timed_fe_case(c) for c in todo]
+    else:
+        from .cluster import map_on_scheduler
+
+        results = map_on_scheduler(s.scheduler, timed_fe_case, todo, log=log)
+    for case, (status, err, elapsed) in zip(todo, results):
+        name = case.folder.name
         if status == "failed":
             st.failed.append((name, err))
             log(f"fe   {name}: FAILED: {err} (see {case.folder}/error.txt)")
@@ -578,7 +594,7 @@ def run_fe(s: Settings, log=print) -> StageLog:
         st.ran.append(name)
         res = read_json(case.folder / "result.json")
         src = "fitted laws" if case.laws is not None else "paper eqs 7-9"
-        log(f"fe   {name}: {status} in {time.time() - t0:.1f} s ({src}): phi_w peak "
+        log(f"fe   {name}: {status} in {elapsed:.1f} s ({src}): phi_w peak "
             f"{_f(res.get('phi_w_peak_deg'), '.1f')} deg, end {_f(res.get('phi_w_res_deg'), '.1f')}"
             f" deg, t_s = {_f(res.get('t_s_d50'), '.1f')} d50")
     return st
