@@ -89,6 +89,10 @@ def test_fit_fe_report_from_run_folders_then_a_rerun_touches_nothing(tmp_path):
     assert not (out / "fe" / "spheres_rn1_kinematic").exists()
     md = (out / "report.md").read_text()
     assert "Laws spheres: fitted from 3 run(s)" in md and "fig14_profiles.png" in md
+    # the laws table shows each law's fit verdict and the fitted wall friction law
+    assert "| ours/paper | verdict | source |" in md
+    assert "| spheres | C | `C = 0.8/Rn` |" in md and "| usable | fitted |" in md
+    assert "| spheres | phi_w | `tan(phi_w) = " in md and "Table 2 (values, no equation)" in md
     # a rerun skips everything and changes no file
     before = mtimes(out)
     log2 = []

@@ -96,17 +96,22 @@ def table_laws(data: ReportData) -> list[dict]:
     paper = Laws.paper()
     rows = []
     for m, li in data.laws.items():
-        for q in ("A", "B", "C"):
-            law, pl = li.laws.law(q), paper.law(q)
-            (pname, pval), = pl.params.items()
-            coef = law.params.get(pname) if law.form == pl.form else None
+        for q in ("A", "B", "C", "phi_w"):
+            law = li.laws.law(q)
+            if law is None:                 # no friction law (fit failed, or an older file)
+                continue
+            pl = paper.law(q)               # None for phi_w: the paper gives Table 2, no equation
+            pname, pval = next(iter(pl.params.items())) if pl is not None else (None, None)
+            coef = law.params.get(pname) if pl is not None and law.form == pl.form else None
             rows.append({"model": m, "law": q, "source": li.source, "error": li.error,
                          "expression": law.expression, "form": law.form,
                          "params": dict(law.params), "stderr": dict(law.stderr),
-                         "paper_expression": pl.expression, "paper_param": pname,
-                         "paper_value": pval, "coef": coef, "ratio": _ratio(coef, pval),
-                         "r2": num(law.r2), "n_points": law.n_points,
-                         "Rn_range": list(law.Rn_range), "Rn_crit": li.laws.Rn_crit})
+                         "paper_expression": None if pl is None else pl.expression,
+                         "paper_param": pname, "paper_value": pval, "coef": coef,
+                         "ratio": _ratio(coef, pval), "r2": num(law.r2),
+                         "n_points": law.n_points, "Rn_range": list(law.Rn_range),
+                         "Rn_crit": li.laws.Rn_crit, "verdict": law.verdict,
+                         "problems": list(law.problems)})
     return rows
 
 
@@ -221,16 +226,20 @@ def md_table_c(rows) -> str:
 
 def md_table_laws(rows) -> str:
     head = ["model", "law", "ours", "coefficient ± s.e.", "R²", "n", "paper (eq)",
-            "ours/paper", "source"]
+            "ours/paper", "verdict", "source"]
     out = []
     for r in rows:
         coef = ", ".join(f"{k} = {fmt(v, '{:.4g}')}" + (f" ± {fmt(r['stderr'].get(k), '{:.2g}')}"
                                                         if r["stderr"].get(k) is not None else "")
                          for k, v in r["params"].items())
         src = "fitted" if r["source"] == "fitted" else "paper's eqs 7–9 (no fit, see above)"
+        paper = (f"`{r['paper_expression']}` ({_EQ[r['law']]})" if r["paper_expression"]
+                 else "Table 2 (values, no equation)")
+        verdict = r.get("verdict", "unchecked")
+        if r.get("problems"):
+            verdict += ": " + r["problems"][0]
         out.append([r["model"], r["law"], f"`{r['expression']}`", coef, fmt(r["r2"], "{:.3f}"),
-                    str(r["n_points"]), f"`{r['paper_expression']}` ({_EQ[r['law']]})",
-                    fmt(r["ratio"], "{:.2f}"), src])
+                    str(r["n_points"]), paper, fmt(r["ratio"], "{:.2f}"), verdict, src])
     return _md_table(head, out)
 
 
