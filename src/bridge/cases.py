@@ -256,7 +256,7 @@ class Progress:
 _EVENTS = None   # in a worker: the queue of (kind, value) events read by the pool
 
 
-def _init_worker(parent_pid: int, events, numba_threads: int = 0) -> None:
+def _init_worker(parent_pid: int, events, numba_threads: int) -> None:
     global _EVENTS
     _EVENTS = events
     numba_pool_at_least(numba_threads)      # the largest thread count of the cases

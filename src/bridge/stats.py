@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from dembc_common.files import atomic_write_text, read_json
-from dembc_common.validate import Range, check_int, check_number, check_schema
+from dembc_common.validate import Range, check_field, check_schema
 
 SCHEMA = "dembc.interface_stats"
 SCHEMA_VERSION = 1
@@ -214,19 +214,13 @@ def _section(data: Mapping, key: str, source: str) -> Mapping:
 
 def _number(sec: Mapping, key: str, where: str, source: str, rng: Range,
             nullable: bool = False) -> float | None:
-    name = f"{where}.{key}"
-    if key not in sec:
-        raise _fail(source, name, "missing")
-    return check_number(sec[key], name, rng, nullable=nullable,
-                        fail=lambda n, why: _fail(source, n, why))
+    return check_field(sec, key, where, rng, nullable=nullable,
+                       fail=lambda n, why: _fail(source, n, why))
 
 
 def _integer(sec: Mapping, key: str, where: str, source: str, lo=None) -> int:
-    name = f"{where}.{key}"
-    if key not in sec:
-        raise _fail(source, name, "missing")
-    return check_int(sec[key], name, Range(-_INF if lo is None else lo),
-                     fail=lambda n, why: _fail(source, n, why))
+    return check_field(sec, key, where, Range(-_INF if lo is None else lo), integer=True,
+                       fail=lambda n, why: _fail(source, n, why))
 
 
 def _choice(sec: Mapping, key: str, where: str, source: str, choices) -> str:

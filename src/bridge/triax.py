@@ -40,7 +40,7 @@ from dem.triax_measures import (EPS_ELASTIC, HISTORY_FILE, MEASURES_VERSION, RES
                                 measure, mobilized_friction_deg, moving_average, peak,
                                 residual_friction, sin_psi_from_rate, stats_record, stats_results,
                                 strain_at_half_peak, write_stats)
-from dembc_common.validate import Range, check_number, check_schema
+from dembc_common.validate import Range, check_field, check_schema
 
 __all__ = ["TriaxError", "TriaxConfig", "TriaxRun", "parse_stats", "read_history", "read_stats",
            "read_run", "write_run", "is_finished", "TriaxHistory", "TriaxMeasures", "measure",
@@ -118,10 +118,7 @@ def _failure(source: str):
 
 
 def _num(sec, key, where, source, rng: Range, nullable=False):
-    name = f"{where}.{key}"
-    if key not in sec:
-        raise _failure(source)(name, "missing")
-    return check_number(sec[key], name, rng, nullable=nullable, fail=_failure(source))
+    return check_field(sec, key, where, rng, nullable=nullable, fail=_failure(source))
 
 
 def parse_stats(data: Any, source: str = "<stats>") -> tuple[TriaxConfig, dict, dict]:

@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
-__all__ = ["ConfigError", "Range", "param", "check_number", "check_int", "check_schema", "validate_fields",
+__all__ = ["ConfigError", "Range", "param", "check_number", "check_int", "check_field", "check_schema", "validate_fields",
            "validate_instance", "schema_of"]
 
 
@@ -72,6 +72,19 @@ def check_number(value: Any, name: str, rng: Range = Range(), *, nullable: bool 
     if not rng.contains(v):
         raise fail(name, f"{v:g} is out of range ({hint})")
     return v
+
+
+def check_field(section: Mapping, key: str, where: str, rng: Range = Range(), *,
+                nullable: bool = False, integer: bool = False,
+                fail: Callable[[str, str], Exception] = _default_fail):
+    """``section[key]`` checked as :func:`check_number` (or :func:`check_int`), named
+    ``"<where>.<key>"`` in messages; a missing key is refused as "missing"."""
+    name = f"{where}.{key}"
+    if key not in section:
+        raise fail(name, "missing")
+    if integer:
+        return check_int(section[key], name, rng, fail=fail)
+    return check_number(section[key], name, rng, nullable=nullable, fail=fail)
 
 
 def check_int(value: Any, name: str, rng: Range = Range(), *,
