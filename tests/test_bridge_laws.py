@@ -286,13 +286,24 @@ def test_fit_input_errors():
         fit_laws(ok + [make_stats(0.4, 0.2, 0.5, 2.0, seed=50)])
 
 
-def test_replicates_at_the_same_Rn_are_allowed():
-    """Different seeds at one R_n are replicates, not duplicates (they weigh in)."""
+def test_replicates_at_the_same_Rn_are_aggregated():
+    """Different seeds at one R_n are replicates, not duplicates: the fit takes their mean
+    (issue 17, bridge.replicates).  Only R_n = 0.3 has two seeds here, so 0.1 and 0.5 have no
+    s.e. and the fit falls back to unweighted means, saying so (tests/test_replicates.py
+    covers the weighted case)."""
     runs = synthetic_runs(3, 4, Rn=[0.1, 0.3, 0.3]) + synthetic_runs(1, 5, Rn=[0.5])
     runs[-1] = make_stats(0.5, runs[-1].results.A, runs[-1].results.B, runs[-1].results.C,
                           seed=77, errors={"A": SIG_A, "B": SIG_B, "C": REL_C * 0.6 / 0.5})
     laws = fit_laws(runs)
-    assert laws.A.n_points == 4 and laws.A.Rn_range == (0.1, 0.5)
+    assert laws.A.n_points == 3 and laws.A.Rn_range == (0.1, 0.5)
+    assert laws.A.sigma.startswith("unweighted: no replicate s.e. > 0 at R_n = 0.1, 0.5 ")
+    x = np.array([0.1, 0.3, 0.5])
+    y = np.array([runs[0].results.A, (runs[1].results.A + runs[2].results.A) / 2,
+                  runs[3].results.A])
+    assert laws.A.params["a"] == pytest.approx(x @ y / (x @ x), rel=1e-9)   # LS through 0
+    assert laws.provenance["replicates"]["groups"] == [
+        {"Rn": 0.5, "n": 1, "seeds": [77]}, {"Rn": 0.3, "n": 2, "seeds": [1, 2]},
+        {"Rn": 0.1, "n": 1, "seeds": [0]}]
 
 
 def test_fully_rough_runs_are_outside_the_interface_fit():

@@ -157,7 +157,9 @@ def test_tiny_run_folder_and_stats_contract(tiny_run):
     assert st.config.Rn == 1.0 and st.config.model == "spheres"
     r = stats["results"]
     assert 20.0 < r["phi_peak_deg"] < 70.0  # a dense granular layer on a rough wall
-    assert r["u_x"] == pytest.approx(cfg.u_max, rel=0.02)
+    # the residual samples are evenly spaced over the window: their mean u_x is its middle
+    # (each sample is taken at the first history row past its point, <= 1 row = 2e-5 m late)
+    assert r["u_x"] == pytest.approx(0.5 * sum(cfg.residual), abs=cfg.history_du)
     # tiny shears fast (I = 1e-2): the servo lags the dilation (0.31 measured after the seam fix)
     assert abs(r["sigma_n_err_res"]) < 0.4
 
@@ -331,7 +333,9 @@ def test_runaway_restarts_from_the_checkpoint_with_a_smaller_time_step(tiny_run,
     assert any("continuing with dt" in ln for ln in lines)
     assert stats["run"]["dt"] == pytest.approx(sb.DT_RETRY_FACTOR * stats0["run"]["dt"], rel=1e-12)
     assert (tmp_path / "r" / "failed_state.npz").exists()
-    assert stats["results"]["u_x"] >= cfg.u_max - 1e-9
+    from dem.io import read_history
+
+    assert read_history(tmp_path / "r" / "history.csv")["u_x"][-1] >= cfg.u_max - 1e-9
 
 
 def test_runaway_keeps_the_last_good_checkpoint_and_saves_the_state_in_the_folder(
@@ -440,3 +444,49 @@ def test_sweep_refuses_a_finished_case_run_with_other_settings(tmp_path, capsys)
                  "-o", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "changed: servo_vmax_factor" in err[0]
+
+
+def test_remeasure_from_the_residual_states_reproduces_the_run(tiny_run, tmp_path):
+    """dembc remeasure measures the saved residual states again: with unchanged measures
+    it writes the run's own stats.json results and profiles.csv, bit for bit."""
+    import shutil
+
+    from dem.scenarios.shear_remeasure import remeasure, residual_state_files
+
+    cfg, root, stats = tiny_run
+    copy = tmp_path / "copy"
+    shutil.copytree(root / "a", copy)
+    assert len(residual_state_files(copy)) == cfg.residual_snapshots
+    new = remeasure(copy, log=lambda *a: None)
+    assert json.dumps(new["results"]) == json.dumps(stats["results"])
+    assert (copy / "profiles.csv").read_bytes() == (root / "a" / "profiles.csv").read_bytes()
+    assert new["remeasured"]["states"] == cfg.residual_snapshots
+
+
+@pytest.mark.parametrize("motion", ["held", "follow"])
+def test_box_lateral_walls_held_or_following_the_top(tmp_path, motion):
+    """Box mode: held lateral walls keep their height; following walls trail the top plate
+    by at most one history interval of its motion.  N_bottom / N_top is reported."""
+    cfg = sb.make_config("tiny", Rn=0.5, model="spheres",
+                         overrides={"mode": "box", "lateral_walls": motion, "threads": 1})
+    stats = sb.run_shear(cfg, tmp_path / motion, progress=False, log=lambda *a: None)
+    from dem.io import read_history
+    from dem.system import System
+
+    h = read_history(tmp_path / motion / "history.csv")
+    s = System.load(tmp_path / motion / "residual_04.npz")
+    meta = json.loads((tmp_path / motion / "specimen.json").read_text())
+    w = meta["walls"]
+    spec = System.load(tmp_path / motion / "specimen.npz")
+    dz_top = s.WS.disp[w["top"], 2] - spec.WS.disp[w["top"], 2]
+    dz_left = s.WS.disp[w["left"], 2] - spec.WS.disp[w["left"], 2]
+    if motion == "held":
+        assert dz_left == 0.0
+    else:
+        step_dz = np.max(np.abs(np.diff(h["z_top"])))      # the top's largest move per row
+        assert dz_top != 0.0 and abs(dz_left - dz_top) <= step_dz
+    r = stats["results"]
+    from dem.measure import residual_mean
+
+    Nb, Nt = (residual_mean(h["u_x"], h[c], *cfg.residual)[0] for c in ("N_bottom", "N"))
+    assert r["N_bottom_over_N_top_res"] == pytest.approx(Nb / Nt, rel=1e-12)

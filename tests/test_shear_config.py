@@ -178,8 +178,10 @@ def test_old_config_json_stays_equal():
            "snapshot_du": 0.001, "residual_snapshots": 5, "checkpoint_s": 120.0,
            "template": "paper", "seed": 1, "threads": 0}
     cfg = sb.make_config("quick", 0.5, "spheres")
-    assert sorted(cfg.to_dict()) == sorted(old)
-    assert json.loads(json.dumps(cfg.to_dict())) == old
+    added = {"lateral_walls", "save_residual_states"}    # fields of 2026-12-18, at their defaults
+    assert set(cfg.to_dict()) - set(old) == added and set(old) <= set(cfg.to_dict())
+    now = json.loads(json.dumps(cfg.to_dict()))
+    assert {k: v for k, v in now.items() if k not in added} == old
     assert sb.config_changes(old, cfg) == []
     assert sb.config_changes(dict(old, seed=1, Rn=0.5, e0_tol=0.01), cfg) == []
     assert sb.ShearBoxConfig.from_dict(old) == cfg

@@ -1,9 +1,11 @@
 """The DEM cases of a sweep or a pipeline: names, folders, their recorded settings.
 
 A case is one shear test of one particle model at one R_n, in the folder
-``<root>/<model>_rn<R_n>`` (R_n with ``%g``); FE cases add the wall mode,
-``<model>_rn<R_n>_<mode>``.  The folder is the contract between the stages: ``stats.json``
-is written last, so its presence means finished.
+``<root>/<model>_rn<R_n>`` (R_n with ``%g``); with replicate seeds (``--seeds``) one folder
+per seed, ``<root>/<model>_rn<R_n>_seed<seed>``.  FE cases add the wall mode,
+``<model>_rn<R_n>_<mode>`` (one per R_n: the FE applies the laws fitted from all seeds).
+The folder is the contract between the stages: ``stats.json`` is written last, so its
+presence means finished.
 """
 from __future__ import annotations
 
@@ -15,25 +17,27 @@ from pathlib import Path
 
 from dembc_common.files import read_json
 
-__all__ = ["MODELS", "case_name", "case_folder", "cases", "parse_dem_name", "parse_fe_name",
-           "check_case_config", "recorded_threads", "case_threads", "with_threads", "last_u_x",
-           "Case", "CaseResult", "numba_pool_at_least", "run_case", "Progress",
-           "watch_parent", "run_cases", "PROGRESS_EVERY"]
+__all__ = ["MODELS", "case_name", "case_folder", "cases", "seeded_cases", "parse_dem_name",
+           "parse_dem_case", "parse_fe_name", "check_case_config", "recorded_threads",
+           "case_threads", "with_threads", "with_seed", "last_u_x", "Case", "CaseResult",
+           "numba_pool_at_least", "run_case", "Progress", "watch_parent", "run_cases",
+           "PROGRESS_EVERY"]
 
 MODELS = ("clumps", "spheres")
 
 _FE_NAME = re.compile(r"^(clumps|spheres)_rn([0-9.eE+-]+)_(fixed|kinematic|static)$")
-_DEM_NAME = re.compile(r"^(clumps|spheres)_rn([0-9.eE+-]+)$")
+_DEM_NAME = re.compile(r"^(clumps|spheres)_rn([0-9.eE+-]+)(?:_seed([0-9]+))?$")
 
 
-def case_name(model: str, rn: float) -> str:
-    """``<model>_rn<R_n>``, R_n formatted with ``%g``."""
-    return f"{model}_rn{rn:g}"
+def case_name(model: str, rn: float, seed: int | None = None) -> str:
+    """``<model>_rn<R_n>``, R_n formatted with ``%g``; ``_seed<seed>`` appended for a
+    replicate (``--seeds``); ``seed`` None: the name of a run with the config's own seed."""
+    return f"{model}_rn{rn:g}" + ("" if seed is None else f"_seed{int(seed)}")
 
 
-def case_folder(root, model: str, rn: float) -> str:
+def case_folder(root, model: str, rn: float, seed: int | None = None) -> str:
     """The case folder under ``root``."""
-    return os.path.join(root, case_name(model, rn))
+    return os.path.join(root, case_name(model, rn, seed))
 
 
 def cases(rns, models, root) -> list[tuple[str, float, Path]]:
@@ -41,16 +45,45 @@ def cases(rns, models, root) -> list[tuple[str, float, Path]]:
     return [(m, rn, Path(case_folder(root, m, rn))) for m in models for rn in rns]
 
 
-def parse_dem_name(name: str):
-    """(model, R_n) from a DEM case folder name, or None."""
+def seeded_cases(rns, models, root, seeds=None) -> list[tuple[str, float, int | None, Path]]:
+    """``(model, R_n, seed, folder)`` of every model, seed and R_n: models outermost, then the
+    seeds, so that an interrupted sweep has the whole R_n range of its first seeds.
+    ``seeds`` None: one case per (model, R_n) with the config's own seed (seed None, the
+    folders of :func:`cases`)."""
+    if seeds is None:
+        return [(m, rn, None, f) for m, rn, f in cases(rns, models, root)]
+    return [(m, rn, int(sd), Path(case_folder(root, m, rn, sd)))
+            for m in models for sd in seeds for rn in rns]
+
+
+def parse_dem_case(name: str):
+    """(model, R_n, seed) from a DEM case folder name (seed None without a ``_seed`` suffix),
+    or None."""
     m = _DEM_NAME.match(name)
-    return None if m is None else (m.group(1), float(m.group(2)))
+    if m is None:
+        return None
+    try:
+        rn = float(m.group(2))
+    except ValueError:
+        return None
+    return m.group(1), rn, None if m.group(3) is None else int(m.group(3))
+
+
+def parse_dem_name(name: str):
+    """(model, R_n) from a DEM case folder name (with or without a seed suffix), or None."""
+    p = parse_dem_case(name)
+    return None if p is None else p[:2]
 
 
 def parse_fe_name(name: str):
     """(model, R_n, mode) from an FE case folder name, or None."""
     m = _FE_NAME.match(name)
     return None if m is None else (m.group(1), float(m.group(2)), m.group(3))
+
+
+def with_seed(ov: dict, seed: int | None) -> dict:
+    """The overrides of one replicate: ``ov`` with ``seed`` set (``ov`` itself for None)."""
+    return ov if seed is None else dict(ov, seed=int(seed))
 
 
 # ------------------------------------------------------------------ recorded settings

@@ -16,7 +16,7 @@ import importlib
 import sys
 
 #: Subcommands in the order of the pipeline; a module that is missing is skipped.
-COMMANDS = ("demo", "shear", "sweep", "triax", "fit", "laws", "layer", "calibrate",
+COMMANDS = ("demo", "shear", "remeasure", "sweep", "triax", "fit", "laws", "layer", "calibrate",
             "pipeline", "report")
 
 

@@ -3,8 +3,13 @@
 ``run_pipeline(settings)`` (``dembc pipeline``) drives four stages over one output folder::
 
     OUT/pipeline.json            the settings (preset, DEM overrides, R_n, models, FE modes)
-    OUT/dem/<model>_rn<R_n>/     one DEM shear test per case (``dembc shear`` run folder)
+    OUT/dem/<model>_rn<R_n>/     one DEM shear test per case (``dembc shear`` run folder);
+                                 with ``seeds`` (``--seeds``) one per seed,
+                                 OUT/dem/<model>_rn<R_n>_seed<seed>/
+    OUT/aggregate.json, .csv     with ``seeds``: the finished runs aggregated per model and
+                                 R_n (mean, sd, s.e., n; :mod:`bridge.replicates`)
     OUT/laws_<model>.json        the laws A, B, C fitted from that model's finished runs
+                                 (replicates: their means, weighted by 1/s.e.²)
     OUT/fit_<model>.txt          the fit table (``dembc fit``'s text)
     OUT/fit_<model>.json         the fit record: runs used, runs left out (stats.json
                                  contract), outcome, the verdict of each law; when the fit
@@ -50,8 +55,8 @@ from pathlib import Path
 
 from dembc_common.files import atomic_write_json, read_json, sha256
 
-from .cases import (Case, case_name, cases, check_case_config, parse_dem_name, parse_fe_name,
-                    recorded_threads)
+from .cases import (Case, case_name, check_case_config, parse_dem_name, parse_fe_name,
+                    recorded_threads, seeded_cases, with_seed)
 from .cluster import run_work
 from .fe import LayerCase, UnusableLawError, run_layer_case
 
@@ -93,6 +98,7 @@ class Settings:
     rn_crit: float = 0.75
     dem: str | None = None                          #: an existing sweep folder for OUT/dem
     scheduler: str | None = None                    #: --scheduler (bridge.cluster); None: pool
+    seeds: tuple | None = None                      #: --seeds: replicates; None: the config's
 
     @property
     def root(self) -> Path:
@@ -109,10 +115,11 @@ class Settings:
 
 def make_settings(out, preset="quick", rns=None, models=None, jobs=1, overrides=None,
                   fe_bc="kinematic", material="auto", rn_crit=0.75, dem=None,
-                  scheduler=None) -> Settings:
+                  scheduler=None, seeds=None) -> Settings:
     """Validate the options (ValueError with one line) and fill the preset's defaults.
     ``scheduler``: the DEM cases go to dask.distributed (``bridge.cluster``; ``--jobs``
-    is then the workers' business and must stay 1)."""
+    is then the workers' business and must stay 1).  ``seeds``: positive integers, each
+    once; every (model, R_n) case runs once per seed (a seed in ``overrides`` conflicts)."""
     from dem.scenarios.shear_box import PRESETS
 
     from .cluster import parse_scheduler
@@ -141,6 +148,19 @@ def make_settings(out, preset="quick", rns=None, models=None, jobs=1, overrides=
         if jobs != 1:
             raise ValueError("--jobs is for the local pool; with --scheduler the workers run "
                              "the cases (local:N runs N at a time)")
+    if seeds is not None:
+        seeds = tuple(seeds)
+        if not seeds:
+            raise ValueError("--seeds: no seeds given; expected positive integers, e.g. 1,2,3")
+        for sd in seeds:
+            if isinstance(sd, bool) or not isinstance(sd, int) or sd < 1:
+                raise ValueError(f"--seeds {sd!r}: each seed must be an integer >= 1")
+        if len(set(seeds)) != len(seeds):
+            raise ValueError(f"--seeds {','.join(map(str, seeds))}: a seed is given twice "
+                             "(each replicate needs its own seed)")
+        if "seed" in (overrides or {}):
+            raise ValueError(f"seed = {overrides['seed']!r} (--set or --config) conflicts with "
+                             "--seeds: give the seed once, with --seeds")
     if fe_bc not in FE_BC:
         raise ValueError(f"--fe-bc {fe_bc!r}: valid: {', '.join(FE_BC)}")
     if not (math.isfinite(rn_crit) and rn_crit > 0):
@@ -159,7 +179,7 @@ def make_settings(out, preset="quick", rns=None, models=None, jobs=1, overrides=
         dem = os.fspath(dem)
     s = Settings(out=os.fspath(out), preset=preset, rns=rns, models=models, jobs=jobs,
                  overrides=dict(overrides or {}), fe_bc=fe_bc, material=material,
-                 rn_crit=float(rn_crit), dem=dem, scheduler=scheduler)
+                 rn_crit=float(rn_crit), dem=dem, scheduler=scheduler, seeds=seeds)
     dem_configs(s)                      # every case's parameters, checked by type and range
     return s
 
@@ -202,6 +222,8 @@ def check_and_record_settings(s: Settings) -> None:
            "dem_overrides": json.loads(json.dumps(_no_threads(s.overrides))),
            "rn": list(s.rns), "models": list(s.models), "fe_bc": s.fe_bc,
            "material": s.material, "rn_crit": s.rn_crit}
+    if s.seeds is not None:                                 # absent: one run per case
+        new["seeds"] = list(s.seeds)
     link = s.root / "dem"
     if link.is_symlink():                                   # --dem: the sweep folder used
         new["dem"] = os.path.realpath(link)
@@ -265,16 +287,18 @@ class StageLog:
                 f"{len(self.failed)} failed")
 
 
-def dem_cases(s: Settings) -> list[tuple[str, float, Path]]:
-    """(model, R_n, folder) of every DEM case of the pipeline."""
-    return cases(s.rns, s.models, s.dem_root)
+def dem_cases(s: Settings, root: Path | None = None) -> list[tuple[str, float, int | None, Path]]:
+    """(model, R_n, seed, folder) of every DEM case of the pipeline (seed None: the config's
+    own, one case per model and R_n), under ``root`` (default OUT/dem)."""
+    return seeded_cases(s.rns, s.models, s.dem_root if root is None else root, s.seeds)
 
 
 def dem_configs(s: Settings) -> list:
     """Every case's ShearBoxConfig, validated (ConfigError, one line, on any bad value)."""
     from dem.scenarios.shear_box import make_config
 
-    return [make_config(s.preset, rn, m, dict(s.overrides)) for m, rn, _ in dem_cases(s)]
+    return [make_config(s.preset, rn, m, with_seed(dict(s.overrides), seed))
+            for m, rn, seed, _ in dem_cases(s)]
 
 
 def run_dem(s: Settings, log=print, runner=None) -> StageLog:
@@ -285,21 +309,21 @@ def run_dem(s: Settings, log=print, runner=None) -> StageLog:
     st = StageLog("dem")
     ov = dict(s.overrides)
     todo = []
-    for (m, rn, folder), cfg in zip(dem_cases(s), dem_configs(s)):
+    for (m, rn, seed, folder), cfg in zip(dem_cases(s), dem_configs(s)):
         if (folder / "stats.json").exists():
             st.skipped.append(folder.name)
             log(f"dem  {folder.name}: finished, skipped")
         else:
-            todo.append((m, rn, folder, cfg))
+            todo.append((m, rn, folder, cfg, with_seed(ov, seed)))
     if not todo:
         return st
 
     def make_work(threads):
         # a resumed case keeps its recorded thread count (bit-identical continuation) unless
         # that would oversubscribe the cores: two 2-thread cases on 2 cores run ~3.5x slower
-        return [Case(m, rn, str(folder), s.preset, ov,
+        return [Case(m, rn, str(folder), s.preset, case_ov,
                      min(recorded_threads(folder) or threads, threads), cfg.u_max)
-                for m, rn, folder, cfg in todo]
+                for m, rn, folder, cfg, case_ov in todo]
 
     def done(res):
         name = Path(res.folder).name
@@ -321,6 +345,32 @@ def run_dem(s: Settings, log=print, runner=None) -> StageLog:
 
 def _f(v, fmt):
     return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
+
+
+def aggregate_path(s: Settings) -> Path:
+    return s.root / "aggregate.json"
+
+
+def write_aggregate(s: Settings, log=print) -> str | None:
+    """OUT/aggregate.json and .csv (:mod:`bridge.replicates`) of every finished run of the
+    pipeline's models (what the fits read); rewritten only when the content changed.
+    Returns the one-line error when the runs cannot be aggregated (nothing written; the fit
+    of the model then says why too), else None."""
+    from .replicates import ReplicatesError, aggregate, read_runs
+
+    runs, bad = read_runs(p for m in s.models for p in finished_stats(s, m))
+    if not runs:
+        return None
+    try:
+        agg = aggregate(runs)
+    except ReplicatesError as exc:
+        log(f"dem  aggregate: not written: {exc}")
+        return str(exc)
+    agg.write(s.root)
+    ns = sorted({g.n_runs for g in agg.groups})
+    log(f"dem  aggregate: {len(agg.groups)} (model, R_n) group(s) of {'/'.join(map(str, ns))} "
+        f"run(s) -> {aggregate_path(s).name}" + (f" ({len(bad)} left out)" if bad else ""))
+    return None
 
 
 # ---------------------------------------------------------------------------- stage 2: fit
@@ -455,6 +505,13 @@ def fit_model(s: Settings, model: str, log=print) -> tuple[str, str | None]:
                         "verdict": verdict})
     log(f"fit  {model}: {len(runs)} runs -> laws_{model}.json ({laws.A.expression}, "
         f"{laws.B.expression}, {laws.C.expression})")
+    rep = laws.provenance.get("replicates")
+    if rep:
+        ns = sorted({g["n"] for g in rep["groups"]})
+        w = ", ".join(f"{q} {'1/s.e.²' if how.startswith('replicate') else 'unweighted'}"
+                      for q, how in rep["weights"].items())
+        log(f"fit  {model}: replicates: means over {'/'.join(map(str, ns))} seed(s) at "
+            f"{len(rep['groups'])} R_n; weights: {w}")
     for line in L.verdict_lines(laws):
         log(f"fit  {model}: {line}")
     return "ran", None
@@ -622,13 +679,15 @@ def run_pipeline(s: Settings, log=print, dem_runner=None) -> Summary:
 
     t0 = time.time()
     root = Path(s.dem) if s.dem is not None else s.dem_root     # where the case folders are
-    for (m, rn, _), cfg in zip(dem_cases(s), dem_configs(s)):
-        check_case_config(root / case_name(m, rn), cfg)
+    for (*_, folder), cfg in zip(dem_cases(s, root), dem_configs(s)):
+        check_case_config(folder, cfg)
     s.root.mkdir(parents=True, exist_ok=True)
     with _Lock(s.root):
         link_dem(s)
         check_and_record_settings(s)
         dem = run_dem(s, log, dem_runner)
+        if s.seeds is not None:
+            write_aggregate(s, log)
         fit = {m: fit_model(s, m, log) for m in s.models}
         fe = run_fe(s, log)
         if report.up_to_date(s.root):

@@ -1,6 +1,7 @@
 """Shared option parsing of the DEM subcommands: presets, TOML files and --set KEY=VALUE."""
 from __future__ import annotations
 
+import re
 import tomllib
 
 from dembc_common.validate import ConfigError
@@ -58,6 +59,52 @@ def float_list(text: str, name: str) -> list[float]:
     if not vals:
         raise ValueError(f"{name}: no values given")
     return vals
+
+
+_SEEDS_VALID = "expected comma-separated positive integers, each once (e.g. --seeds 1,2,3)"
+
+
+def seed_list(text: str | None) -> list[int] | None:
+    """``--seeds 1,2,3`` -> [1, 2, 3] (None when the option is not given).  Each item a
+    positive integer, none twice; anything else is a one-line ValueError naming the value."""
+    if text is None:
+        return None
+    items = [t.strip() for t in text.split(",")]
+    if not text.strip() or not any(items):
+        raise ValueError(f"--seeds {text!r}: no seeds given; {_SEEDS_VALID}")
+    seeds = []
+    for t in items:
+        if not t:
+            raise ValueError(f"--seeds {text!r}: an empty item; {_SEEDS_VALID}")
+        if not re.fullmatch(r"-?[0-9]+", t):
+            raise ValueError(f"--seeds {text!r}: {t!r} is not an integer; {_SEEDS_VALID}")
+        v = int(t)
+        if v < 1:
+            raise ValueError(f"--seeds {text!r}: {v} is not a positive integer; {_SEEDS_VALID}")
+        if v in seeds:
+            raise ValueError(f"--seeds {text!r}: seed {v} is given twice (each replicate needs "
+                             f"its own seed); {_SEEDS_VALID}")
+        seeds.append(v)
+    return seeds
+
+
+def explicit_options(seeds) -> dict:
+    """The parameters set by options of the DEM sweep commands (``overrides(explicit=)``):
+    R_n, the model and, with ``--seeds``, the seed (a seed in --set or --config then
+    conflicts)."""
+    out = {"Rn": "--rn", "model": "--model"}
+    if seeds is not None:
+        out["seed"] = "--seeds"
+    return out
+
+
+def add_seeds_option(p) -> None:
+    """``--seeds LIST`` of ``dembc sweep`` and ``dembc pipeline``."""
+    p.add_argument("--seeds", default=None, metavar="LIST",
+                   help="replicates: run every (model, R_n) case once per seed, e.g. 1,2,3 "
+                        "(folders <model>_rn<R_n>_seed<seed>); the results are aggregated "
+                        "per R_n (mean, s.e.) in aggregate.json and the fits weighted by them. "
+                        "Default: one case with the preset's seed (or --set seed=N)")
 
 
 def model_list(text: str) -> list[str]:

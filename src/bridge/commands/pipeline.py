@@ -7,15 +7,21 @@
                                                    # fit, FE and report of an earlier sweep
     dembc pipeline --preset paper -o /shared/paper --scheduler tcp://head:8786 \
                    --threads-per-case 16           # the DEM cases on a dask cluster
+    dembc pipeline --preset quick --seeds 1,2,3 -o out3/   # 3 replicates per R_n; the laws
+                                                   # are fitted to the means, 1/s.e.^2 weights
 
 Stages (each skipped when its output is up to date; rerun the same command after an
 interruption and it carries on where it stopped):
 
   1. DEM   OUT/dem/<model>_rn<R_n>/   one shear test per case (like dembc sweep);
+                                     --seeds: one per seed, OUT/dem/<model>_rn<R_n>_seed<s>/,
+                                     aggregated into OUT/aggregate.json and .csv (mean,
+                                     sd, s.e. = sd/sqrt(n), n per model and R_n);
                                      unfinished cases resume from their checkpoint;
                                      --dem DIR reuses a sweep folder (OUT/dem links to it);
                                      --scheduler: one dask task per case (docs/cluster.md)
-  2. fit   OUT/laws_<model>.json      from that model's finished runs (like dembc fit);
+  2. fit   OUT/laws_<model>.json      from that model's finished runs (like dembc fit;
+                                     replicates: their means, weighted by 1/s.e.^2);
                                      OUT/fit_<model>.json records the runs and the outcome;
                                      if the fit fails the FE uses eqs 7-9 (the report says so)
   3. FE    OUT/fe/<model>_rn<R_n>_<mode>/   dembc layer with those laws: fixed for
@@ -40,7 +46,7 @@ HELP = "DEM sweep -> fit -> FE layers -> report, resumable (quick: ~25 min on 2 
 
 
 def add_arguments(p):
-    from ._options import add_distribution_options
+    from ._options import add_distribution_options, add_seeds_option
 
     p.add_argument("--preset", default="quick",
                    help="DEM preset: quick (default), paper or tiny")
@@ -50,6 +56,7 @@ def add_arguments(p):
     p.add_argument("--rn", default=None,
                    help="comma-separated R_n (default: 1,0.5,0.25,0.01 for quick; "
                         "2,1,0.75,0.5,0.25,0.1,0.01 for paper; 1,0.5,0.01 for tiny)")
+    add_seeds_option(p)
     add_distribution_options(p, "DEM cases")
     p.add_argument("--config", help="TOML file of shear-test parameters (as dembc shear)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -71,17 +78,20 @@ def run(args) -> int:
     from bridge.cases import with_threads
     from bridge.pipeline import make_settings, run_pipeline
 
-    from ._options import float_list, model_list, overrides
+    from ._options import explicit_options, float_list, model_list, overrides, seed_list
 
     rns = None if args.rn is None else float_list(args.rn, "--rn")
     models = None if args.model is None else model_list(args.model)
-    ov = overrides(args.config, args.set, explicit={"Rn": "--rn", "model": "--model"})
+    seeds = seed_list(args.seeds)
+    ov = overrides(args.config, args.set, explicit=explicit_options(seeds))
     ov = with_threads(ov, args.threads_per_case)
     s = make_settings(args.output, preset=args.preset, rns=rns, models=models, jobs=args.jobs,
                       overrides=ov, fe_bc=args.fe_bc, material=args.material,
-                      rn_crit=args.rn_crit, dem=args.dem, scheduler=args.scheduler)
+                      rn_crit=args.rn_crit, dem=args.dem, scheduler=args.scheduler, seeds=seeds)
     print(f"dembc pipeline: preset {s.preset}, models {','.join(s.models)}, "
-          f"R_n {','.join(f'{r:g}' for r in s.rns)} -> {s.out}", flush=True)
+          f"R_n {','.join(f'{r:g}' for r in s.rns)}"
+          + ("" if s.seeds is None else f", seeds {','.join(map(str, s.seeds))}")
+          + f" -> {s.out}", flush=True)
     summary = run_pipeline(s, log=lambda *a: print(*a, flush=True))
     print(f"open {s.root / 'report.md'}")
     return 1 if summary.failed else 0

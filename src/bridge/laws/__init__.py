@@ -18,7 +18,10 @@ Forms (``FORMS``) are fitted with ``scipy.optimize.curve_fit`` over a domain:
 e.g. the paper's "hyperbolic in 0 <= R_n <= 2" description of B).  Weights: the
 per-run standard errors ``<q>_err`` with ``absolute_sigma=True`` when every run has
 them; otherwise A and B are weighted uniformly and C relatively (sigma ~ C, since C
-spans decades), and the standard errors are scaled by the residual scatter.
+spans decades), and the standard errors are scaled by the residual scatter.  Replicates
+(several seeds at one R_n, :mod:`bridge.replicates`): the laws are fitted to the means,
+weighted by w = 1/s.e.² (absolute_sigma) where every point of a fit has an s.e., else
+unweighted as above, which the law's ``sigma`` says.
 AIC (and AICc) compare forms fitted to the same points.  Each fitted law carries a verdict
 (:mod:`~bridge.laws.verdict`: ``usable``, ``problems``): R² < 0, a form rejected by AICc, too
 few points, a C that is not positive; the FE refuses a law that is not usable.
@@ -34,8 +37,8 @@ Modules: :mod:`~bridge.laws.forms` (the forms), :mod:`~bridge.laws.model` (one l
 verdict), :mod:`~bridge.laws.table` (the fit table text).
 """
 from .fit import (Points, check_forms, fit_friction, fit_law, fit_laws, fit_paper, fit_points,
-                  fit_quantity, friction_points,
-                  paper_points, points_from_stats)
+                  fit_quantity, friction_points, paper_points, points_from_aggregate,
+                  points_from_stats)
 from .forms import (ALL_QUANTITIES, DEFAULT_CANDIDATES, DOMAINS, FORMS, FRICTION,
                     FRICTION_SOURCES, FULLY_ROUGH, PAPER_FORMS, QUANTITIES,
                     RN_CRIT, Form, LawsError, get_form)
@@ -45,7 +48,8 @@ from .verdict import DELTA_AIC_MAX, R2_MIN, judge
 
 __all__ = ["Points", "check_forms", "fit_friction", "friction_points", "ALL_QUANTITIES",
            "FRICTION", "FRICTION_SOURCES", "fit_law", "fit_laws", "fit_paper", "fit_points",
-           "fit_quantity", "paper_points", "points_from_stats", "DEFAULT_CANDIDATES", "DOMAINS",
+           "fit_quantity", "paper_points", "points_from_aggregate", "points_from_stats",
+           "DEFAULT_CANDIDATES", "DOMAINS",
            "FORMS", "FULLY_ROUGH", "PAPER_FORMS", "QUANTITIES", "RN_CRIT", "Form", "LawsError",
            "get_form", "SCHEMA", "SCHEMA_VERSION", "Law", "Laws", "dumps_evaluation",
            "fit_table", "format_laws", "format_points", "verdict_lines", "DELTA_AIC_MAX",

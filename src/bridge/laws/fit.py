@@ -17,17 +17,28 @@ from .model import Law, Laws
 from .verdict import EXACT_FIT_1_MINUS_R2, aicc_of, with_verdict
 
 __all__ = ["Points", "fit_law", "fit_quantity", "fit_friction", "check_forms", "fit_points",
-           "points_from_stats", "friction_points", "fit_laws", "paper_points", "fit_paper"]
+           "points_from_stats", "points_from_aggregate", "friction_points", "fit_laws",
+           "paper_points", "fit_paper"]
 
 
 # ---- points and fitting -------------------------------------------------------------
 @dataclass(frozen=True)
 class Points:
-    """Measured values of one quantity: R_n, value (NaN = undefined), optional std. error."""
+    """Measured values of one quantity: R_n, value (NaN = undefined), optional std. error.
+
+    ``n`` set: each point is the mean of ``n`` replicate runs (seeds) and ``err`` its standard
+    error s.e. = sd/sqrt(n) (NaN where n < 2): :func:`fit_law` weights by w = 1/s.e.² when every
+    point it fits has an s.e. > 0, else fits unweighted and says so (``Law.sigma``)."""
     quantity: str
     Rn: np.ndarray
     value: np.ndarray
     err: np.ndarray | None = None
+    n: np.ndarray | None = None
+
+    def _take(self, m) -> "Points":
+        return Points(self.quantity, self.Rn[m], self.value[m],
+                      None if self.err is None else self.err[m],
+                      None if self.n is None else self.n[m])
 
     def select(self, domain: str, Rn_crit: float, positive_Rn: bool = False) -> "Points":
         m = np.isfinite(self.value)
@@ -35,8 +46,7 @@ class Points:
             m &= self.Rn < Rn_crit
         if positive_Rn:
             m &= self.Rn > 0
-        return Points(self.quantity, self.Rn[m], self.value[m],
-                      None if self.err is None else self.err[m])
+        return self._take(m)
 
 
 def _clean(x) -> float | None:
@@ -65,8 +75,7 @@ def fit_law(points: Points, form: str, domain: str = "interface",
         excluded = tuple({"Rn": float(r), "value": float(v), "reason": "C <= 0: the wall couple "
                           "has the opposite sense to t' (outside the positive C laws)"}
                          for r, v in zip(pts.Rn[bad], pts.value[bad]))
-        pts = Points(pts.quantity, pts.Rn[~bad], pts.value[~bad],
-                     None if pts.err is None else pts.err[~bad])
+        pts = pts._take(~bad)
     x, y = pts.Rn, pts.value
     n, k = len(x), len(spec.params)
     where = ("0 <= R_n < %g" % Rn_crit) if domain == "interface" else "all R_n"
@@ -76,7 +85,22 @@ def fit_law(points: Points, form: str, domain: str = "interface",
     if len(np.unique(x)) < k:
         raise LawsError(f"{spec.symbolic} ({form}) needs {k} distinct R_n; got "
                         f"{len(np.unique(x))}")
-    if pts.err is not None:
+    fallback = ""
+    if pts.n is not None:                 # replicate means: weighted only if every s.e. > 0
+        ok = pts.err is not None and np.all(np.isfinite(pts.err) & (pts.err > 0))
+        if not ok:
+            lack = sorted({float(r) for r, e in zip(x, pts.err if pts.err is not None
+                                                    else np.full(n, np.nan))
+                           if not (np.isfinite(e) and e > 0)})
+            fallback = (f"unweighted: no replicate s.e. > 0 at R_n = "
+                        f"{', '.join(f'{r:g}' for r in lack)} (fewer than 2 seeds, or equal "
+                        f"values): the means of {points.quantity}, ")
+            pts = Points(pts.quantity, x, y)
+    if pts.err is not None and pts.n is not None:
+        sigma, absolute = pts.err, True
+        how = (f"replicate standard errors: w = 1/s.e.², s.e. = sd/sqrt(n) of the mean "
+               f"{points.quantity} over n = {_n_text(pts.n)} seeds (absolute_sigma)")
+    elif pts.err is not None:
         sigma, absolute = pts.err, True
         how = f"per-run standard errors {points.quantity}_err (absolute_sigma)"
         if np.any(sigma <= 0):
@@ -87,10 +111,10 @@ def fit_law(points: Points, form: str, domain: str = "interface",
             raise LawsError(f"C must be > 0 for relative weights; got {y.min():g} "
                             f"at R_n = {x[np.argmin(y)]:g}")
         sigma, absolute = np.abs(y), False
-        how = "relative (sigma ~ C), scaled by the residual scatter"
+        how = fallback + "relative (sigma ~ C), scaled by the residual scatter"
     else:
         sigma, absolute = None, False
-        how = "uniform, scaled by the residual scatter"
+        how = fallback + "uniform, scaled by the residual scatter"
 
     lo, hi = (np.asarray(b, float) for b in spec.bounds)
     p0 = np.asarray(spec.p0(x, y), float)
@@ -128,6 +152,12 @@ def fit_law(points: Points, form: str, domain: str = "interface",
         r2=_clean(1.0 - chi2 / sst) if sst > 0 else None,
         aic=_clean(aic), aicc=_clean(aicc), n_points=n, chi2_dof=_clean(chi2 / (n - k)),
         sigma=how, cov=tuple(tuple(float(c) for c in row) for row in pcov), excluded=excluded)
+
+
+def _n_text(n) -> str:
+    """The replicate counts of the fitted points: "3" or "2-3"."""
+    lo, hi = int(np.min(n)), int(np.max(n))
+    return f"{lo}" if lo == hi else f"{lo}-{hi}"
 
 
 def fit_quantity(points: Points, candidates: Sequence[tuple[str, str]],
@@ -336,15 +366,59 @@ def friction_points(runs: Sequence) -> dict[str, Points]:
     return out
 
 
+def points_from_aggregate(agg) -> dict[str, Points]:
+    """A, B, C and friction points from replicates (:class:`bridge.replicates.Aggregate` of one
+    model): per R_n the mean over the seeds, its s.e. (NaN for n < 2) and n.  tan phi points
+    take the mean angle and its s.e. through :func:`_tan_points`."""
+    groups = sorted(agg.groups, key=lambda g: g.Rn)
+    Rn = np.array([g.Rn for g in groups], float)
+
+    def column(key, what):
+        return np.array([np.nan if getattr(g.get(key), what) is None else getattr(g.get(key), what)
+                         for g in groups], float)
+
+    out = {}
+    for q in QUANTITIES:
+        out[q] = Points(q, Rn, column(q, "mean"), column(q, "se"),
+                        np.array([g.get(q).n for g in groups], int))
+    for q, key in FRICTION_SOURCES.items():
+        t = _tan_points(q, Rn, column(key, "mean"), column(key, "se"))
+        out[q] = Points(q, t.Rn, t.value, t.err, np.array([g.get(key).n for g in groups], int))
+    return out
+
+
 def fit_laws(runs: Sequence, Rn_crit: float = RN_CRIT,
              forms: Mapping[str, str] | None = None) -> "Laws":
-    """Fit A, B, C from DEM runs (:class:`~bridge.stats.InterfaceStats`)."""
+    """Fit A, B, C from DEM runs (:class:`~bridge.stats.InterfaceStats`).
+
+    Replicates (more than one run, different seeds, at some R_n): the runs are checked as
+    one set (:func:`points_from_stats`), then aggregated per R_n (:mod:`bridge.replicates`)
+    and the laws fitted to the means, weighted by w = 1/s.e.² where every fitted point has
+    an s.e. (else unweighted, said in each law's ``sigma``); the per-run ``<q>_err`` are not
+    used then.  ``provenance["replicates"]`` lists R_n, n and the seeds."""
+    from ..replicates import aggregate
+
     runs = list(runs)
     pts = points_from_stats(runs, Rn_crit)
     prov = {"source": "runs", "model": runs[0].model, "Rn_crit": float(Rn_crit),
             "runs": [{"path": s.path, "Rn": s.Rn, "model": s.model, "seed": s.config.seed,
                       "schema_version": s.schema_version} for s in runs]}
-    return fit_points(pts, Rn_crit, forms, prov)
+    agg = aggregate(runs)             # ReplicatesError (a ValueError): same seed, other settings
+    if agg.has_replicates:
+        pts = points_from_aggregate(agg)
+        prov["replicates"] = {
+            "fitted_to": "the mean over the seeds at each R_n, weighted by w = 1/s.e.^2 "
+                         "(s.e. = sd/sqrt(n)) where every point of a fit has one, else "
+                         "unweighted (each law's 'sigma' says which)",
+            "groups": [{"Rn": g.Rn, "n": g.n_runs, "seeds": list(g.seeds)}
+                       for g in sorted(agg.groups, key=lambda g: -g.Rn)]}
+    laws = fit_points(pts, Rn_crit, forms, prov)
+    if agg.has_replicates:
+        laws = replace(laws, provenance={**laws.provenance, "replicates": {
+            **laws.provenance["replicates"],
+            "weights": {q: laws.law(q).sigma for q in (*QUANTITIES, *FRICTION)
+                        if laws.law(q) is not None}}})
+    return laws
 
 
 def paper_points(model: str = "clumps") -> dict[str, Points]:

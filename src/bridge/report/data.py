@@ -1,6 +1,11 @@
 """What the report reads: the DEM run folders, the laws and fit records, the FE layers and
 the pipeline settings of one output folder, into a :class:`ReportData` (:func:`collect`).
 
+Replicates (several seeds at one model and R_n, ``--seeds``) are aggregated from the finished
+runs' stats.json (:func:`bridge.replicates.aggregate`): the tables and the per-R_n figures
+show the mean ± s.e. and n (:meth:`ReportData.stat`); with one run per R_n the mean is that
+run's value and s.e. is None, so the report is what it was.
+
 Nothing here writes a file or draws; a missing or unreadable piece becomes a case with a
 status and an error, never an exception.
 """
@@ -13,6 +18,7 @@ from pathlib import Path
 from dembc_common.files import read_json
 
 from ..cases import MODELS, parse_dem_name, parse_fe_name
+from ..replicates import Aggregate, Summary, aggregate
 
 __all__ = ["MODELS", "FE_MODES", "FIG_DIR", "REPORT", "DATA", "DemCase", "FeCase", "LawsInfo",
            "ReportData", "MM_PER_M", "PERCENT", "num", "collect"]
@@ -86,6 +92,22 @@ class ReportData:
     laws: dict
     settings: dict | None
     files: list
+    agg: Aggregate | None = None      #: the finished runs per (model, R_n) (bridge.replicates)
+
+    @property
+    def replicated(self) -> bool:
+        """Some model and R_n has more than one finished run (replicate seeds)."""
+        return self.agg is not None and self.agg.has_replicates
+
+    def stat(self, model, rn, key) -> Summary | None:
+        """Result ``key`` over the finished runs of ``model`` at ``rn``: mean (the value of a
+        single run), sd, s.e. (None for one run), n; None when no run is there."""
+        g = None if self.agg is None else self.agg.group(model, rn)
+        return None if g is None else g.get(key)
+
+    def rns(self, model) -> list:
+        """The R_n of the finished runs of ``model``, smooth to rough, each once."""
+        return sorted({c.rn for c in self.finished(model)})
 
     def finished(self, model=None):
         return [c for c in self.dem if c.status == "finished" and (model is None or c.model == model)]
@@ -291,4 +313,6 @@ def collect(out) -> ReportData:
         files += li.files
     for f in fe:
         files += f.files
-    return ReportData(out, root, dem, fe, laws, settings, files)
+    fin = [c for c in dem if c.status == "finished"]
+    agg = aggregate([dict(c.stats, path=c.name) for c in fin], check=False)
+    return ReportData(out, root, dem, fe, laws, settings, files, agg)

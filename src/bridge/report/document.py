@@ -38,7 +38,8 @@ def _rn_list(rns) -> str:
 def _settings_line(s: dict) -> str:
     return (f"* Pipeline settings (`pipeline.json`): preset **{s.get('preset')}**, models "
             f"{', '.join(s.get('models', []))}, R_n {_rn_list(s.get('rn', []))}, "
-            f"FE wall mode for R_n < R_crit: {s.get('fe_bc')}, FE material: {s.get('material')}"
+            + (f"seeds {', '.join(map(str, s['seeds']))}, " if s.get("seeds") else "")
+            + f"FE wall mode for R_n < R_crit: {s.get('fe_bc')}, FE material: {s.get('material')}"
             + (f", DEM overrides {s.get('dem_overrides')}" if s.get("dem_overrides") else ""))
 
 
@@ -52,12 +53,25 @@ def _dem_lines(data: ReportData) -> list[str]:
             if data.settings is None or m in data.settings.get("models", []):
                 L.append(f"* **{m}: no DEM runs found** (not run).")
             continue
-        line = f"* {m}: {len(fin)} finished DEM run(s) at R_n = {_rn_list(fin) or '–'}"
+        if data.replicated:
+            groups = sorted(data.agg.of_model(m), key=lambda g: -g.Rn)
+            line = (f"* {m}: {len(fin)} finished DEM run(s) at R_n = "
+                    + ", ".join(f"{g.Rn:g} (n = {g.n_runs})" for g in groups))
+        else:
+            line = f"* {m}: {len(fin)} finished DEM run(s) at R_n = {_rn_list(fin) or '–'}"
         if bad:
             line += "; " + "; ".join(f"**{c.name} {c.status}**" + (f": {c.error}" if c.error else "")
                                      for c in bad)
         L.append(line)
-    if data.settings:
+    if data.settings and data.settings.get("seeds"):
+        req = [(m, float(r), sd) for m in data.settings.get("models", [])
+               for sd in data.settings["seeds"] for r in data.settings.get("rn", [])]
+        have = {(g.model, g.Rn, sd) for g in (data.agg.groups if data.agg else ())
+                for sd in g.seeds}
+        missing = [f"{m} R_n = {r:g} seed {sd}" for m, r, sd in req if (m, r, sd) not in have]
+        if missing:
+            L.append(f"* **Missing** requested DEM cases: {', '.join(missing)}.")
+    elif data.settings:
         req = [(m, float(r)) for m in data.settings.get("models", []) for r in data.settings.get("rn", [])]
         missing = [f"{m} R_n = {r:g}" for m, r in req if data.case(m, r) is None]
         if missing:
@@ -70,8 +84,16 @@ def _laws_fe_lines(data: ReportData) -> list[str]:
     L = []
     for m, li in data.laws.items():
         if li.source == "fitted":
-            n = len((li.laws.provenance or {}).get("runs", []))
-            L.append(f"* Laws {m}: fitted from {n} run(s), `{_rel(data, li.path)}`.")
+            prov = li.laws.provenance or {}
+            n = len(prov.get("runs", []))
+            rep = prov.get("replicates")
+            how = ""
+            if rep:
+                w = [q for q, s in (rep.get("weights") or {}).items()
+                     if str(s).startswith("replicate")]
+                how = (f" (fitted to the means over the seeds at each R_n; weighted by 1/s.e.²: "
+                       f"{', '.join(w) or 'none'}; the others unweighted, see `fit_{m}.txt`)")
+            L.append(f"* Laws {m}: fitted from {n} run(s), `{_rel(data, li.path)}`{how}.")
         else:
             L.append(f"* Laws {m}: **the paper's eqs 7–9 are used** ({li.error}).")
         if li.excluded:
@@ -92,6 +114,12 @@ def _status_lines(data: ReportData) -> list[str]:
     if data.finished():
         presets = sorted({(c.stats or {}).get("config", {}).get("mode", "?") for c in data.finished()})
         L.append(f"* DEM runs: `{_rel(data, data.dem_root)}/` (mode: {', '.join(presets)})")
+    if data.replicated:
+        L.append("* **Replicates** (several seeds at one R_n): our values below are the mean "
+                 "over the runs ± its standard error s.e. = sd/√n (sample sd), n = the runs "
+                 "at that R_n (a cell's own n where fewer of them have the value); the figures "
+                 "against R_n show ± s.e. error bars. Per run: `aggregate.json`/`.csv` (when "
+                 "written by `--seeds`) and the run folders.")
     return L + _dem_lines(data) + _laws_fe_lines(data)
 
 

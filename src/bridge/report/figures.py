@@ -4,7 +4,9 @@ its path relative to the output folder (``report/<name>.png``), or None with no 
 
 matplotlib (Agg) and numpy are imported only when a figure is drawn, so importing the report
 stays light.  Colours: one per model (ours filled, the paper's open markers), one per R_n
-(viridis, rough = dark), the same in every figure.
+(viridis, rough = dark), the same in every figure.  The figures against R_n (phi, t_s, B, A,
+C) show our value per R_n; with replicates (several seeds) the mean over the runs with error
+bars of ± one standard error s.e. = sd/sqrt(n) (none where a single run is there).
 """
 from __future__ import annotations
 
@@ -47,6 +49,8 @@ _A_YLIM_MIN = (-0.02, 0.1)
 #: figure sizes [in]: a one-row panel per model (at least _ROW_MIN_W wide)
 _ROW_PANEL = (6, 4.5)
 _ROW_MIN_W = 9
+#: error-bar cap width [pt] of the replicate means
+_CAPSIZE = 3
 
 
 # ============================================================================ helpers
@@ -99,8 +103,39 @@ def _rough_first(cases):
 
 
 def _ours(data, m, key):
-    """(R_n, value) of our finished ``m`` runs that have ``key``, smooth to rough."""
-    return sorted((c.rn, c.r(key)) for c in data.finished(m) if c.r(key) is not None)
+    """(R_n, value, s.e.) of our finished ``m`` runs that have ``key``, smooth to rough: per
+    R_n the mean over the replicates and its standard error (None for a single run)."""
+    out = []
+    for rn in data.rns(m):
+        st = data.stat(m, rn, key)
+        if st is not None and st.mean is not None:
+            out.append((rn, st.mean, st.se))
+    return out
+
+
+def _label(data, text):
+    """A legend label of our points; "mean ± s.e." added when the data has replicates."""
+    return f"{text[:-1]}, mean ± s.e.)" if data.replicated and text.endswith(")") else text
+
+
+def _plot_ours(ax, pts, **style):
+    """Our (R_n, value, s.e.) points: with error bars of ± s.e. where any point has one
+    (replicates), else a plain plot."""
+    x, y = [p[0] for p in pts], [p[1] for p in pts]
+    if any(p[2] is not None for p in pts):
+        yerr = [float("nan") if p[2] is None else p[2] for p in pts]
+        ax.errorbar(x, y, yerr=yerr, capsize=_CAPSIZE, **style)
+    else:
+        ax.plot(x, y, **style)
+
+
+def _once(seen: set, key, label: str) -> str | None:
+    """``label`` the first time ``key`` (model, R_n) is drawn, then None: the replicates of
+    one R_n share its colour and one legend entry."""
+    if key in seen:
+        return None
+    seen.add(key)
+    return label
 
 
 def _law_curve(laws, q, grid):
@@ -152,12 +187,14 @@ def fig_history(data, folder) -> str | None:
         return None
     col = _colours(_all_rns(data))
     fig, axs = _subplots(len(models), 2, figsize=(10, 3.6 * len(models)), squeeze=False)
+    seen = set()
     for i, m in enumerate(models):
         for c in _rough_first(data.finished(m)):
             if c.history is None:
                 continue
             u = MM_PER_M * c.history["u_x"]
-            axs[i, 0].plot(u, c.history["phi_w_deg"], color=col[c.rn], lw=1, label=f"R_n = {c.rn:g}")
+            axs[i, 0].plot(u, c.history["phi_w_deg"], color=col[c.rn], lw=1,
+                           label=_once(seen, (m, c.rn), f"R_n = {c.rn:g}"))
             axs[i, 1].plot(u, PERCENT * c.history["eps_v"], color=col[c.rn], lw=1)
         axs[i, 0].set_ylabel(f"{m}: φ_w [°]")
         axs[i, 1].set_ylabel(f"{m}: ε_v [%] (dilation +)")
@@ -179,7 +216,8 @@ def fig_friction(data, folder) -> str | None:
         for m in MODELS:
             pts = _ours(data, m, key)
             if pts:
-                ax.plot(*zip(*pts), marker=_MARK[m], color=_MODEL_COLOUR[m], label=f"{m} (ours)")
+                _plot_ours(ax, pts, marker=_MARK[m], color=_MODEL_COLOUR[m],
+                           label=_label(data, f"{m} (ours)"))
             ax.plot(reference.RN, ref[m], marker=_MARK[m], ls=":", mfc="none",
                     color=_MODEL_COLOUR[m], alpha=0.7, label=f"{m} (paper, Table 2)")
     _finish_rn_panels(axs, ("φ_w,max [°]", "φ_w,res [°]"), _LEGEND_FONT)
@@ -222,11 +260,11 @@ def fig_ts_b_a(data, folder) -> str | None:
         for ax, key in zip(axs, ("t_s_d50", "B", "A")):
             pts = _ours(data, m, key)
             if pts:
-                ax.plot(*zip(*pts), marker=_MARK[m], ls="", color=_MODEL_COLOUR[m],
-                        label=f"{m} (DEM)")
+                _plot_ours(ax, pts, marker=_MARK[m], ls="", color=_MODEL_COLOUR[m],
+                           label=_label(data, f"{m} (DEM)"))
                 if key == "A":
-                    ylim_A = [min(ylim_A[0], min(p[1] for p in pts)),
-                              max(ylim_A[1], max(p[1] for p in pts))]
+                    ylim_A = [min(ylim_A[0], min(p[1] - (p[2] or 0.0) for p in pts)),
+                              max(ylim_A[1], max(p[1] + (p[2] or 0.0) for p in pts))]
             _paper_points(ax, key, m, ylim_A)
         for ax, key in zip(axs[1:], ("B", "A")):
             _plot_fitted_law(ax, data, m, key, grid)
@@ -260,10 +298,11 @@ def fig_c(data, folder) -> str | None:
     neg = []
     for m in MODELS:
         pts = _ours(data, m, "C")
-        neg += [(m, r, v) for r, v in pts if v <= 0]
-        pos = [(r, v) for r, v in pts if v > 0 and r > 0]
+        neg += [(m, r, v) for r, v, _ in pts if v <= 0]
+        pos = [p for p in pts if p[1] > 0 and p[0] > 0]
         if pos:
-            ax.plot(*zip(*pos), marker=_MARK[m], ls="", color=_MODEL_COLOUR[m], label=f"{m} (DEM)")
+            _plot_ours(ax, pos, marker=_MARK[m], ls="", color=_MODEL_COLOUR[m],
+                       label=_label(data, f"{m} (DEM)"))
         ref = reference.points("C", m)
         ax.plot(*zip(*ref), marker=_MARK[m], ls="", mfc="none", color=_MODEL_COLOUR[m],
                 alpha=0.7, label=f"{m} (paper, section 4.2.5)")
@@ -355,6 +394,7 @@ def fig_fe_phi(data, folder) -> str | None:
     if not models:
         return None
     fig, panels, col = _model_panels(data, models)
+    seen = set()
     for ax, m in panels:
         for f in _rough_first(data.fe_cases(m)):
             h = (f.result or {}).get("history") or {}
@@ -366,7 +406,7 @@ def fig_fe_phi(data, folder) -> str | None:
         for c in _rough_first(data.finished(m)):
             if c.history is not None and data.fe_cases(m, c.rn):
                 ax.plot(MM_PER_M * c.history["u_x"], c.history["phi_w_deg"], color=col[c.rn],
-                        lw=0.8, alpha=0.8, label=f"DEM R_n = {c.rn:g}")
+                        lw=0.8, alpha=0.8, label=_once(seen, (m, c.rn), f"DEM R_n = {c.rn:g}"))
         _finish_u_panel(ax, "φ_w [°]", m, ncol=2)
     return _finish(fig, folder, "fig_fe_phi_w.png", "Wall friction: DEM (solid) against the "
                    "Cosserat layer with the laws (dashed)")
@@ -378,11 +418,12 @@ def fig_coordination(data, folder) -> str | None:
     if not models:
         return None
     fig, panels, col = _model_panels(data, models)
+    seen = set()
     for ax, m in panels:
         for c in _rough_first(data.finished(m)):
             if c.history is not None and "coordination" in c.history:
                 ax.plot(MM_PER_M * c.history["u_x"], c.history["coordination"], color=col[c.rn],
-                        lw=1, label=f"R_n = {c.rn:g}")
+                        lw=1, label=_once(seen, (m, c.rn), f"R_n = {c.rn:g}"))
         ref = reference.COORDINATION_RN1[m]
         ax.axhline(ref["max"], color="k", ls="--", lw=0.8, label="paper R_n = 1, max")
         ax.axhline(ref["res"], color="k", ls=":", lw=0.8, label="paper R_n = 1, residual")

@@ -4,6 +4,11 @@ report.json) and as Markdown (``md_table_*``).
 
 Units: angles in degrees, eps_v as a fraction (dilation positive; shown in percent),
 lengths in m (shown in mm), wall times in s.  A missing value is None, shown as '–'.
+
+Replicates (several seeds at one model and R_n): "ours" is the mean over the runs, and each
+cell also holds its standard error "se" = sd/sqrt(n) (None for a single run) and "n"; the
+Markdown shows "mean ± s.e." and an n column.  Without replicates the rows and the Markdown
+are those of one run per R_n (no se, n).
 """
 from __future__ import annotations
 
@@ -53,15 +58,39 @@ def _cases_by_rn(data: ReportData):
             yield m, rn, data.case(m, rn)
 
 
+def _mean(data: ReportData, m, rn, key):
+    """Our value of ``key`` at (m, rn): the mean over the replicates (one run: its value)."""
+    st = data.stat(m, rn, key)
+    return None if st is None else st.mean
+
+
+def _spread(data: ReportData, m, rn, key) -> dict:
+    """``{"se", "n"}`` of ``key`` at (m, rn) when the data has replicates, else ``{}``."""
+    if not data.replicated:
+        return {}
+    st = data.stat(m, rn, key)
+    return {"se": None if st is None else st.se, "n": 0 if st is None else st.n}
+
+
+def _runs(data: ReportData, m, rn) -> dict:
+    """``{"n_runs"}`` (finished runs at (m, rn)) when the data has replicates, else ``{}``."""
+    if not data.replicated:
+        return {}
+    g = data.agg.group(m, rn)
+    return {"n_runs": 0 if g is None else g.n_runs}
+
+
 def _against_paper(data: ReportData, keys) -> list[dict]:
-    """Per model and R_n: ``{key: {"ours", "paper", "diff" = ours - paper}}`` for ``keys``."""
+    """Per model and R_n: ``{key: {"ours", "paper", "diff" = ours - paper}}`` for ``keys``
+    (with replicates also "se" and "n" of ours, the mean)."""
     rows = []
     for m, rn, c in _cases_by_rn(data):
-        row = {"model": m, "Rn": rn}
+        row = {"model": m, "Rn": rn, **_runs(data, m, rn)}
         for key in keys:
-            ours = c.r(key) if c else None
+            ours = _mean(data, m, rn, key)
             paper = reference.value(key, rn, m)
-            row[key] = {"ours": ours, "paper": paper, "diff": _diff(ours, paper)}
+            row[key] = {"ours": ours, "paper": paper, "diff": _diff(ours, paper),
+                        **_spread(data, m, rn, key)}
         rows.append(row)
     return rows
 
@@ -80,12 +109,13 @@ def table_c(data: ReportData) -> list[dict]:
     """C = t'd50/m' (section 4.2.5): ours, paper, ours/paper; t' [N], m' [N m] of the run."""
     rows = []
     for m, rn, c in _cases_by_rn(data):
-        ours = c.r("C") if c else None
+        ours = _mean(data, m, rn, "C")
         paper = reference.value("C", rn, m)
-        rows.append({"model": m, "Rn": rn,
-                     "C": {"ours": ours, "paper": paper, "ratio": _ratio(ours, paper)},
-                     "t_prime": c.r("t_prime") if c else None,
-                     "m_prime": c.r("m_prime") if c else None})
+        rows.append({"model": m, "Rn": rn, **_runs(data, m, rn),
+                     "C": {"ours": ours, "paper": paper, "ratio": _ratio(ours, paper),
+                           **_spread(data, m, rn, "C")},
+                     "t_prime": _mean(data, m, rn, "t_prime"),
+                     "m_prime": _mean(data, m, rn, "m_prime")})
     return rows
 
 
@@ -130,8 +160,9 @@ def table_fe(data: ReportData) -> list[dict]:
                "U_max": num(params.get("U_max")), "H": num(params.get("H"))}
         for key, fek, demk in _FE_DEM_KEYS:
             fe_v = num(r.get(fek))
-            dem_v = c.r(demk) if c else None
-            row[key] = {"fe": fe_v, "dem": dem_v, "diff": _diff(fe_v, dem_v)}
+            dem_v = _mean(data, f.model, f.rn, demk) if c else None
+            row[key] = {"fe": fe_v, "dem": dem_v, "diff": _diff(fe_v, dem_v),
+                        **_spread(data, f.model, f.rn, demk)}
         row["laws_fallback"] = bool(li is not None and li.source == "paper")
         rows.append(row)
     return rows
@@ -141,11 +172,15 @@ def table_coordination(data: ReportData) -> list[dict]:
     """Coordination number, maximum and residual (section 4.2.3: R_n = 1 only)."""
     rows = []
     for m in data.models():
-        for c in sorted(data.finished(m), key=lambda c: -c.rn):
-            ref = reference.COORDINATION_RN1.get(m, {}) if c.rn == 1.0 else {}
-            rows.append({"model": m, "Rn": c.rn,
-                         "max": {"ours": c.r("coordination_max"), "paper": ref.get("max")},
-                         "res": {"ours": c.r("coordination_res"), "paper": ref.get("res")}})
+        for rn in reversed(data.rns(m)):
+            ref = reference.COORDINATION_RN1.get(m, {}) if rn == 1.0 else {}
+            rows.append({"model": m, "Rn": rn, **_runs(data, m, rn),
+                         "max": {"ours": _mean(data, m, rn, "coordination_max"),
+                                 "paper": ref.get("max"),
+                                 **_spread(data, m, rn, "coordination_max")},
+                         "res": {"ours": _mean(data, m, rn, "coordination_res"),
+                                 "paper": ref.get("res"),
+                                 **_spread(data, m, rn, "coordination_res")}})
     return rows
 
 
@@ -181,14 +216,42 @@ def _scaled(v, factor):
     return None if v is None else factor * v
 
 
-def _cells(cell: dict, spec: str, diff_spec: str, keys=("ours", "paper", "diff"),
-           factor=None) -> list[str]:
-    """The three cells of a value pair and its difference, each times ``factor`` if given."""
+def _with_se(cell: dict, key: str, spec: str, factor=None, n_runs=None) -> str:
+    """``cell[key]`` formatted, with " ± s.e." when the cell has one (replicates) and
+    " (n = k)" when fewer of the runs than ``n_runs`` have the value."""
     def scale(v):
         return v if factor is None else _scaled(v, factor)
 
-    return [fmt(scale(cell[keys[0]]), spec), fmt(scale(cell[keys[1]]), spec),
+    text = fmt(scale(cell[key]), spec)
+    if cell.get("se") is not None:
+        text += " ± " + fmt(scale(cell["se"]), spec.replace("+", ""))
+    if n_runs is not None and cell.get("n") is not None and 0 < cell["n"] < n_runs:
+        text += f" (n = {cell['n']})"
+    return text
+
+
+def _cells(cell: dict, spec: str, diff_spec: str, keys=("ours", "paper", "diff"),
+           factor=None, n_runs=None) -> list[str]:
+    """The three cells of a value pair and its difference, each times ``factor`` if given;
+    the first with its s.e. when it has one (:func:`_with_se`)."""
+    def scale(v):
+        return v if factor is None else _scaled(v, factor)
+
+    return [_with_se(cell, keys[0], spec, factor, n_runs), fmt(scale(cell[keys[1]]), spec),
             fmt(scale(cell[keys[2]]), diff_spec)]
+
+
+def _replicated(rows) -> bool:
+    """Rows made from replicates carry "n_runs" (the finished runs at the R_n)."""
+    return bool(rows) and "n_runs" in rows[0]
+
+
+def _n_col(rows) -> list[str]:
+    return ["n"] if _replicated(rows) else []
+
+
+def _n_cell(r) -> list[str]:
+    return [str(r["n_runs"])] if "n_runs" in r else []
 
 
 def _md_table(head, rows) -> str:
@@ -200,10 +263,12 @@ def _md_table(head, rows) -> str:
 def _md_against_paper(rows, columns) -> str:
     """Rows of :func:`_against_paper` as Markdown: model, R_n, then ours, paper, Δ for each
     ``(key, head, format, difference format, display factor)`` of ``columns``."""
-    head = ["model", "R_n"] + [h for _, label, *_ in columns for h in (label, "paper", "Δ")]
-    out = [[r["model"], f"{r['Rn']:g}",
+    head = (["model", "R_n", *_n_col(rows)]
+            + [h for _, label, *_ in columns for h in (label, "paper", "Δ")])
+    out = [[r["model"], f"{r['Rn']:g}", *_n_cell(r),
             *(cell for key, _, spec, diff_spec, factor in columns
-              for cell in _cells(r[key], spec, diff_spec, factor=factor))] for r in rows]
+              for cell in _cells(r[key], spec, diff_spec, factor=factor,
+                                 n_runs=r.get("n_runs")))] for r in rows]
     return _md_table(head, out)
 
 
@@ -218,8 +283,9 @@ def md_table3(rows) -> str:
 
 
 def md_table_c(rows) -> str:
-    head = ["model", "R_n", "C ours", "paper", "ours/paper", "t′ [N]", "m′ [N m]"]
-    out = [[r["model"], f"{r['Rn']:g}", fmt(r["C"]["ours"]), fmt(r["C"]["paper"]),
+    head = ["model", "R_n", *_n_col(rows), "C ours", "paper", "ours/paper", "t′ [N]", "m′ [N m]"]
+    out = [[r["model"], f"{r['Rn']:g}", *_n_cell(r),
+            _with_se(r["C"], "ours", "{:.3g}", n_runs=r.get("n_runs")), fmt(r["C"]["paper"]),
             fmt(r["C"]["ratio"], "{:.2f}"), fmt(r["t_prime"]), fmt(r["m_prime"])] for r in rows]
     return _md_table(head, out)
 
@@ -243,11 +309,19 @@ def md_table_laws(rows) -> str:
     return _md_table(head, out)
 
 
+def _fe_dem(cell: dict, spec: str, diff_spec: str, factor=None) -> list[str]:
+    """FE value, DEM value (the mean ± s.e. with replicates), FE - DEM."""
+    def scale(v):
+        return v if factor is None else _scaled(v, factor)
+
+    return [fmt(scale(cell["fe"]), spec), _with_se(cell, "dem", spec, factor),
+            fmt(scale(cell["diff"]), diff_spec)]
+
+
 def md_table_fe(rows) -> str:
     head = ["model", "R_n", "mode", "A, B, C applied", "H [mm]", "U [mm]", "φ_peak FE [°]", "DEM",
             "Δ", "φ(end) FE [°]", "DEM φ_res", "Δ", "ε_v FE [%]", "DEM", "t_s FE [d50]", "DEM",
             "status"]
-    fe_dem = ("fe", "dem", "diff")
     out = []
     for r in rows:
         abc = ("u = v = ω = 0" if r["mode"] == "fixed" else
@@ -258,17 +332,19 @@ def md_table_fe(rows) -> str:
         out.append([r["model"], f"{r['Rn']:g}", r["mode"], abc,
                     fmt(_scaled(r["H"], MM_PER_M), "{:g}"),
                     fmt(_scaled(r["U_max"], MM_PER_M), "{:g}"),
-                    *_cells(r["phi_peak_deg"], "{:.1f}", "{:+.1f}", fe_dem),
-                    *_cells(r["phi_res_deg"], "{:.1f}", "{:+.1f}", fe_dem),
-                    *_cells(r["eps_v_res"], "{:.2f}", "{:+.2f}", fe_dem, PERCENT)[:2],
-                    *_cells(r["t_s_d50"], "{:.1f}", "{:+.1f}", fe_dem)[:2], status])
+                    *_fe_dem(r["phi_peak_deg"], "{:.1f}", "{:+.1f}"),
+                    *_fe_dem(r["phi_res_deg"], "{:.1f}", "{:+.1f}"),
+                    *_fe_dem(r["eps_v_res"], "{:.2f}", "{:+.2f}", PERCENT)[:2],
+                    *_fe_dem(r["t_s_d50"], "{:.1f}", "{:+.1f}")[:2], status])
     return _md_table(head, out)
 
 
 def md_table_coordination(rows) -> str:
-    head = ["model", "R_n", "Z_max ours", "paper", "Z_res ours", "paper"]
-    out = [[r["model"], f"{r['Rn']:g}", fmt(r["max"]["ours"], "{:.2f}"),
-            fmt(r["max"]["paper"], "{:.2f}"), fmt(r["res"]["ours"], "{:.2f}"),
+    head = ["model", "R_n", *_n_col(rows), "Z_max ours", "paper", "Z_res ours", "paper"]
+    out = [[r["model"], f"{r['Rn']:g}", *_n_cell(r),
+            _with_se(r["max"], "ours", "{:.2f}", n_runs=r.get("n_runs")),
+            fmt(r["max"]["paper"], "{:.2f}"),
+            _with_se(r["res"], "ours", "{:.2f}", n_runs=r.get("n_runs")),
             fmt(r["res"]["paper"], "{:.2f}")] for r in rows]
     return _md_table(head, out)
 

@@ -21,9 +21,11 @@ from dembc_common.validate import ConfigError, param
 
 from .grains import GrainConfig
 
-__all__ = ["ShearBoxConfig", "PRESETS", "MODES", "make_config", "config_changes", "LEGACY_VALUES"]
+__all__ = ["ShearBoxConfig", "PRESETS", "MODES", "LATERAL_WALL_MOTIONS", "make_config", "config_changes", "LEGACY_VALUES"]
 
 MODES = ("box", "periodic")
+#: box mode: how the lateral walls move vertically while shearing (docs/shear_box.md, Walls)
+LATERAL_WALL_MOTIONS = ("held", "follow")
 #: relative round-off allowed in length / s_g before a periodic length is not a whole number
 #: of grooves (lengths typed in mm give ratios like 15.999999999999998)
 GROOVE_COUNT_TOL = 1e-6
@@ -57,11 +59,13 @@ class ShearBoxConfig(GrainConfig):
     rolling_at_walls: bool = param(True)  #: spheres: contact moments at wall contacts too
     top_Rn: float = param(1.0, ge=0, unit="h_g/d50")  #: roughness of the periodic top plate
     gap_d_max: float = param(1.0, ge=0, unit="d_max")  #: box mode: gap below the lateral walls above the tips
+    lateral_walls: str = param("held", choices=LATERAL_WALL_MOTIONS)  #: box mode: lateral walls held at their height, or following the top plate vertically
     servo_vmax_factor: float = param(5.0, gt=0, unit="shear velocities")  #: top servo speed limit while shearing
     history_du: float = param(5e-5, gt=0, unit="m")  #: u_x between history rows
     snapshot_du: float = param(1e-3, gt=0, unit="m")  #: u_x between VTU snapshots
     residual_snapshots: int = param(5, ge=1)  #: interface samples over the residual window
     checkpoint_s: float = param(120.0, gt=0, unit="s")  #: wall-clock time between checkpoints
+    save_residual_states: bool = param(True)  #: keep the engine state of every residual sample (residual_KK.npz) for re-measuring
 
     def __post_init__(self):
         super().__post_init__()        # field types and ranges, grading, e0

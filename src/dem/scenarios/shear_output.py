@@ -12,7 +12,7 @@ import numpy as np
 
 from dembc_common.files import atomic_write_json
 
-from .. import measure
+from .. import measure, wall_measures
 from ..io import read_history, write_mesh_vtu, write_particles_vtu, write_profiles_csv
 
 if TYPE_CHECKING:                      # pragma: no cover
@@ -23,13 +23,17 @@ __all__ = ["HISTORY_COLUMNS", "STATS_SCHEMA", "write_snapshot", "ProgressBar", "
            "max_zone_inertial_number", "max_sigma_n_error"]
 
 STATS_SCHEMA = 1
-HISTORY_COLUMNS = ["step", "time", "u_x", "phi_w_deg", "phi_bottom_deg", "T", "N", "eps_v",
-                   "sigma_n_err", "coordination", "inertial_number", "kinetic_energy", "z_top",
+HISTORY_COLUMNS = ["step", "time", "u_x", "phi_w_deg", "phi_bottom_deg", "T", "N", "N_bottom",
+                   "T_bottom", "eps_v",
+                   "sigma_n_err", "coordination", "coordination_mech", "inertial_number", "kinetic_energy", "z_top",
                    "leaked"]
 #: moving-average window [m] of the peak of phi_w (0.1 mm, dem.md section 5.5), at most
 #: PEAK_WINDOW_FRACTION of u_max in short runs
 PEAK_WINDOW = 1e-4
 PEAK_WINDOW_FRACTION = 0.2
+#: the paper's specimen height [m] (P section 4.1, h = 20 mm): Table 2's eps_v is the
+#: residual rise of the top over it (the zone's dilation does not grow with the height)
+PAPER_HEIGHT = 0.02
 #: the progress bar counts micrometres of shear displacement
 UM_PER_M = 1e6
 
@@ -102,20 +106,58 @@ def _finite(v):
 
 
 def _interface_means(samples: list, d50: float) -> dict:
-    """Means of n', t', m' over the residual samples and C = t' d50 / m' (None if m' = 0)."""
+    """Means of n', t', m' over the residual samples, C = t' d50 / m' (None if m' = 0) of
+    the default reading and every reading of C (dem.wall_measures)."""
     n_ = float(np.mean([x["n"] for x in samples])) if samples else float("nan")
     t_ = float(np.mean([x["t"] for x in samples])) if samples else float("nan")
     m_ = float(np.mean([x["m"] for x in samples])) if samples else float("nan")
+    readings = [x["C_readings"] for x in samples if "C_readings" in x]
+    variants = wall_measures.combine_readings(readings, d50) if readings else {}
     C = (t_ * d50 / m_) if samples and m_ != 0 else None
-    return {"n_prime": n_, "t_prime": t_, "m_prime": m_, "C": C}
+    return {"n_prime": n_, "t_prime": t_, "m_prime": m_,
+            "C": variants.get(wall_measures.C_DEFAULT, C), "C_reading": wall_measures.C_DEFAULT,
+            "C_readings": variants}
 
 
-def _write_profiles(run: "ShearRun", folder) -> None:
-    """profiles.csv: the profile snapshot's columns plus the eq-6 stress averaged over the
-    residual samples."""
-    cfg, p, samples = run.cfg, run.state["profile"], run.state["residual_samples"]
-    # the top moves, so samples may have different numbers of (fixed-height) cells: keep
-    # the cells common to all of them
+def _legacy_kinematics(p: dict) -> dict:
+    """A single profile snapshot of a run started before 2026-12-18 as one sample."""
+    return {"z": p["z"], "omega_profile": p["omega"], "u_profile": p["u"], "count": p["count"],
+            "void_ratio": p["void_ratio"], "slip_u": p["slip_u"], "u_box": p["u_x"],
+            "omega_interface": p["omega_interface"], "n_interface": p["n_interface"]}
+
+
+def residual_profile(run: "ShearRun") -> dict:
+    """The residual-window mean of the samples' profiles (the cells common to all of them:
+    the top moves) and wall kinematics, the shear zone of the mean rotation profile, and
+    A where the slip is resolvable (paper Figs 13-17, Table 3; docs/measurements.md)."""
+    cfg, samples = run.cfg, run.state["residual_samples"]
+    kin = [x for x in samples if "omega_profile" in x]
+    if not kin:
+        kin = [_legacy_kinematics(run.state["profile"])]
+    n = min(len(x["z"]) for x in kin)
+
+    def mean(key):
+        return np.nanmean(np.array([np.asarray(x[key], float)[:n] for x in kin]), axis=0) \
+            if len(kin) > 1 else np.asarray(kin[0][key], float)[:n]
+
+    z = np.asarray(kin[0]["z"], float)[:n]
+    omega, u = mean("omega_profile"), mean("u_profile")
+    slip = float(np.mean([x["slip_u"] for x in kin]))
+    u_box = float(np.mean([x["u_box"] for x in kin]))
+    om_i = float(np.mean([x["omega_interface"] for x in kin]))
+    zone = wall_measures.shear_zone(z, omega, cfg.h_g, cfg.d50)
+    return {"z": z, "omega": omega, "u": u, "count": mean("count"), "void_ratio": mean("void_ratio"),
+            "omega_d50_over_u": measure.rotation_slip_ratio(omega, u, cfg.d50),
+            "u_x": u_box, "slip_u": slip, "B": slip / u_box if u_box else float("nan"),
+            "omega_interface": om_i, "A": wall_measures.resolvable_A(om_i, slip, cfg.d50),
+            "A_raw": om_i * cfg.d50 / slip if slip else None, "zone": zone,
+            "n_interface": int(round(np.mean([x["n_interface"] for x in kin]))),
+            "samples": len(kin)}
+
+
+def _write_profiles(run: "ShearRun", p: dict, folder) -> None:
+    """profiles.csv: the residual-window means of the profiles and of the eq-6 stress."""
+    cfg, samples = run.cfg, run.state["residual_samples"]
     n_cells = min((len(x["sigma"]) for x in samples), default=0)
     sig = (np.mean([np.asarray(x["sigma"])[:n_cells] for x in samples], axis=0)
            if samples else None)
@@ -132,32 +174,61 @@ def _write_profiles(run: "ShearRun", folder) -> None:
     write_profiles_csv(os.path.join(folder, "profiles.csv"), cols)
 
 
-def _results(run: "ShearRun", h: dict) -> dict:
-    """The "results" table of stats.json from the history ``h`` and the run state."""
-    cfg, p = run.cfg, run.state["profile"]
+def _zone_results(p: dict, d50: float) -> dict:
+    """t_s (attached zones only) and where the zone lies, in d50."""
+    zn = p["zone"]
+
+    def d(v):
+        return _finite(v / d50) if v == v else None
+
+    t_s = zn.t_s if zn.attached else float("nan")
+    return {"t_s_d50": d(t_s),
+            # the 5 % level not reached below the top: the zone spans the specimen (lower bound)
+            "t_s_min_d50": (_finite(p["z"][np.isfinite(p["omega"])][-1] / d50)
+                            if zn.attached and zn.reaches_top else d(t_s)),
+            "zone_attached": bool(zn.attached), "zone_lo_d50": d(zn.z_lo),
+            "zone_hi_d50": d(zn.z_hi), "zone_peak_d50": d(zn.z_peak)}
+
+
+def _results(run: "ShearRun", h: dict, p: dict) -> dict:
+    """The "results" table of stats.json from the history ``h``, the residual profile ``p``
+    and the run state."""
+    cfg = run.cfg
     u, phi = np.asarray(h["u_x"]), np.asarray(h["phi_w_deg"])
     pr = measure.peak_and_residual(u, phi, window=min(PEAK_WINDOW, PEAK_WINDOW_FRACTION * cfg.u_max),
                                    residual=cfg.residual)
-    eps_res = measure.residual_mean(u, np.asarray(h["eps_v"]), *cfg.residual)[0]
     coord = np.asarray(h["coordination"])
 
     def res_mean(col):
-        return float(measure.residual_mean(u, np.asarray(h[col]), *cfg.residual)[0])
+        if col not in h:                      # a history of before the column existed
+            return None
+        return _finite(measure.residual_mean(u, np.asarray(h[col], float), *cfg.residual)[0])
 
+    def res_ratio(a, b):
+        ra, rb = res_mean(a), res_mean(b)
+        return _finite(ra / rb) if ra is not None and rb else None
+
+    dh = res_mean("z_top")
+    dh = dh - run.sp.info["z_top0"] if dh is not None else None
     means = _interface_means(run.state["residual_samples"], cfg.d50)
+    Tb, Nb = res_mean("T_bottom"), res_mean("N_bottom")
     return {
         "phi_peak_deg": _finite(pr.peak), "u_peak": _finite(pr.u_peak),
-        "phi_res_deg": _finite(pr.residual), "eps_v_res": float(eps_res),
-        "coordination_max": float(np.nanmax(coord)), "coordination_res":
-            float(measure.residual_mean(u, coord, *cfg.residual)[0]),
+        "phi_res_deg": _finite(pr.residual), "eps_v_res": res_mean("eps_v"),
+        "dh_res": dh, "eps_v_paper_res": dh / PAPER_HEIGHT if dh is not None else None,
+        "coordination_max": float(np.nanmax(coord)), "coordination_res": res_mean("coordination"),
+        "coordination_mech_max": (_finite(np.nanmax(np.asarray(h["coordination_mech"], float)))
+                                  if "coordination_mech" in h else None),
+        "coordination_mech_res": res_mean("coordination_mech"),
         "u_x": float(p["u_x"]), "slip_u": float(p["slip_u"]), "B": float(p["B"]),
-        "omega": float(p["omega_interface"]), "A": p["A"], **means,
-        "t_s_d50": float(p["t_s"] / cfg.d50) if p["t_s"] == p["t_s"] else None,
-        "t_s_min_d50": (float(p["t_s_min"] / cfg.d50) if p.get("t_s_min") == p.get("t_s_min")
-                        and p.get("t_s_min") is not None else None),
+        "omega": float(p["omega_interface"]), "A": p["A"], "A_raw": _finite(p["A_raw"]),
+        "A_slip_min_d50": wall_measures.SLIP_RESOLVABLE_D50, **means,
+        **_zone_results(p, cfg.d50), "residual_samples": p["samples"],
         "inertial_number_max": max_zone_inertial_number(h["step"], h["inertial_number"]),
         "inertial_number_res": res_mean("inertial_number"),
-        "phi_bottom_res_deg": res_mean("phi_bottom_deg"),
+        "phi_bottom_res_deg": (_finite(math.degrees(math.atan2(Tb, Nb))) if Tb is not None and Nb
+                               else res_mean("phi_bottom_deg")),
+        "N_bottom_over_N_top_res": res_ratio("N_bottom", "N") if cfg.mode == "box" else None,
         "sigma_n_err_res": res_mean("sigma_n_err"),
         "sigma_n_err_max": max_sigma_n_error(u, h["sigma_n_err"]),
         "leaked_grains": int(np.max(h["leaked"])) if len(h["leaked"]) else 0,
@@ -165,27 +236,32 @@ def _results(run: "ShearRun", h: dict) -> dict:
     }
 
 
-def finish(run: "ShearRun", folder, wall_s: float) -> dict:
+def finish(run: "ShearRun", folder, wall_s: float, steps: int | None = None,
+           remeasured: dict | None = None) -> dict:
     """Peak/residual, profiles, A, B, C, t_s -> profiles.csv and stats.json (the bridge's
-    InterfaceStats contract); ``wall_s``: wall-clock seconds of this session.  Returns the
-    stats."""
+    InterfaceStats contract); ``wall_s``: wall-clock seconds of this session; ``steps``:
+    the run's steps when the system is not its final state, ``remeasured``: a record of a
+    re-measurement (:mod:`dem.scenarios.shear_remeasure`).  Returns the stats."""
     sp, cfg, s = run.sp, run.cfg, run.sp.system
     h = read_history(os.path.join(folder, "history.csv"))
-    _write_profiles(run, folder)
+    p = residual_profile(run)
+    _write_profiles(run, p, folder)
     stats = {
         "schema": "dembc.interface_stats", "schema_version": STATS_SCHEMA,
         "config": {"Rn": cfg.Rn, "d50": cfg.d50, "model": cfg.model, "sigma_n": cfg.sigma_n,
                    "e0": sp.info["e0"], "box": [cfg.length, cfg.width, cfg.height], "mode": cfg.mode,
                    "velocity": cfg.shear_velocity, "density_scaling": cfg.density_scaling,
                    "seed": cfg.seed, "resolved": cfg.to_dict()},
-        "results": _results(run, h),
+        "results": _results(run, h, p),
         # preparation + shear summed over every session of a resumed run
         "run": {"wall_clock_s": float(sp.info.get("prep_wall_s", 0.0)) + run.state["t_shear_s"],
                 "shear_wall_clock_s": run.state["t_shear_s"], "session_wall_clock_s": wall_s,
-                "steps": int(s.step),
+                "steps": int(s.step) if steps is None else steps,
                 "prep_steps": int(sp.info.get("prep_steps", 0)), "spheres": int(s.n_members),
                 "grains": int(s.n_bodies), "dt": s.dt, "threads": s.threads},
         "files": {"history": "history.csv", "profiles": "profiles.csv", "vtk": "particles.pvd"},
     }
+    if remeasured is not None:
+        stats["remeasured"] = remeasured
     atomic_write_json(os.path.join(folder, "stats.json"), stats)
     return stats

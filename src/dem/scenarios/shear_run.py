@@ -5,7 +5,8 @@ runaway body, finish).
 The box (box mode: the top and lateral walls; periodic mode: the top plate) moves at the
 constant shear velocity along x while the top servo holds sigma_n.  A history row is written
 every ``history_du`` of u_x (the columns of :data:`~dem.scenarios.shear_output.HISTORY_COLUMNS`),
-interface samples are taken over the residual window, and the profiles at ``profile_u``.
+and ``residual_snapshots`` samples of everything measured at the wall and across the height
+are taken over the residual window (averaged at the end; docs/measurements.md).
 SI units; x shear, y width, z up from the groove valleys.
 """
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 
 from dembc_common.files import atomic_write_json, read_json
 
-from .. import measure
+from .. import measure, wall_measures
 from ..io import History, resolved_config, write_pvd
 from ..system import SimulationError, System
 from .shear_config import LEGACY_VALUES, U_TOL, ShearBoxConfig, config_changes
@@ -45,6 +46,8 @@ BOX_CELL_D50 = 5
 VOID_RATIO_POINTS = 2**13
 #: floor [s] of a chunk's duration in the steps-per-second of the progress bar
 MIN_CHUNK_S = 1e-9
+#: file name of the engine state of residual sample k (re-measured by dem.scenarios.remeasure)
+RESIDUAL_STATE = "residual_{:02d}.npz"
 
 
 def chunk_steps(remaining: int, hist_steps: int) -> int:
@@ -79,6 +82,8 @@ class ShearRun:
         #: per-grain bookkeeping, checkpointed as arrays beside the engine state
         self.X0 = None          #: grain positions at the start of shearing [m]
         self.u_prev = None      #: (time [s], x-displacements [m]) at the previous history row
+        #: k -> path of the engine state of residual sample k (None: not saved)
+        self.state_path = None
 
     def checkpoint_arrays(self) -> dict:
         d = {"X0": self.X0}
@@ -145,10 +150,11 @@ class ShearRun:
             T = float(-(F[top, 0] + F[sp.walls["left"], 0] + F[sp.walls["right"], 0]))
         N_top = float(F[top, 2])
         Fb = F[sp.walls["bottom"]]
+        # the grains push the bottom down (F_z < 0) and drag it along +x
         phi_b = math.degrees(math.atan2(Fb[0], -Fb[2])) if Fb[2] < 0 else float("nan")
         eps_v = measure.volumetric_strain(sp.top_height(), sp.info["z_top0"], cfg.h_g)
         cs = s.contacts()
-        coord = measure.coordination_cs(cs, s.n_bodies, s.M.body).Z
+        Z = measure.coordination_cs(cs, s.n_bodies, s.M.body)
         leaked = 0
         if cfg.mode == "box":
             xl = s.WS.disp[sp.walls["left"], 0]
@@ -156,9 +162,12 @@ class ShearRun:
             leaked = int(np.sum((s.B.x[:, 0] < xl) | (s.B.x[:, 0] > xr)))
         return {"step": s.step, "time": s.time - sp.info["time0"], "u_x": self.u_x(),
                 "phi_w_deg": measure.phi_w_deg(T, N) if N > 0 else float("nan"),
-                "phi_bottom_deg": phi_b, "T": T, "N": N, "eps_v": eps_v,
+                "phi_bottom_deg": phi_b, "T": T, "N": N, "N_bottom": float(-Fb[2]),
+                "T_bottom": float(Fb[0]), "eps_v": eps_v,
                 "sigma_n_err": float(measure.normal_stress_error(N_top, cfg.sigma_n, cfg.area)),
-                "coordination": coord, "inertial_number": self.measured_inertial_number(),
+                "coordination": Z.Z,
+                "coordination_mech": wall_measures.mechanical_coordination(Z.contacts),
+                "inertial_number": self.measured_inertial_number(),
                 "kinetic_energy": s.kinetic_energy(), "z_top": sp.top_height(), "leaked": leaked}
 
     def measured_inertial_number(self) -> float:
@@ -199,20 +208,50 @@ class ShearRun:
         return 0.5 * cfg.length / cfg.d50 if cfg.mode == "periodic" else 0.5 * BOX_CELL_D50
 
     def interface_sample(self) -> dict:
-        """Wall forces n', t', m' and the eq-6 stress profile of the current state."""
+        """Everything measured at one residual state (the residual window's samples are
+        averaged in :func:`~dem.scenarios.shear_output.finish`): the wall forces n', t', m'
+        (the default reading) and the per-reading sums of C, the eq-6 stress, u_x, omega
+        and void-ratio profiles, the wall grains' slip and rotation, and the coordination."""
         sp, s, cfg = self.sp, self.sp.system, self.cfg
         cs = s.contacts()
         periodic = cfg.mode == "periodic"
         Lx = cfg.length if periodic else None
+        window = dict(full_width=periodic, Lx=Lx, half_width=self._interface_half_width_d50())
         f = measure.interface_forces_cs(cs, s.B.x, s.M.body, sp.walls["bottom"], self.x_mid(),
-                                        0.5 * cfg.width, cfg.width, cfg.d50,
-                                        full_width=periodic, Lx=Lx,
-                                        half_width=self._interface_half_width_d50())
+                                        0.5 * cfg.width, cfg.width, cfg.d50, **window)
+        readings = wall_measures.moment_readings(
+            s.B.x, s.M.x, s.M.body, cs.w_member, cs.w_wall, cs.w_force, cs.w_point, cs.w_moment,
+            sp.walls["bottom"], self.x_mid(), 0.5 * cfg.width, cfg.width, cfg.d50, **window)
         cells = self.cells()
         S = measure.grain_stress_sums_cs(cs, s.n_bodies, s.B.x, s.M.body,
                                          period=(cfg.length if periodic else 0.0, cfg.width, 0.0))
         sig, _ = measure.eq6_stress_profile(cells, s.B.x, S)
-        return {"n": f.n, "t": f.t, "m": f.m, "sigma": sig}
+        kin = self.kinematics(cs, cells)
+        Z = measure.coordination_cs(cs, s.n_bodies, s.M.body)
+        return {"n": f.n, "t": f.t, "m": f.m, "sigma": sig, "C_readings": readings,
+                "coordination": Z.Z, "coordination_mech": wall_measures.mechanical_coordination(Z.contacts),
+                **kin}
+
+    def kinematics(self, cs, cells) -> dict:
+        """u_x, omega and void-ratio profiles and the wall grains' mean slip and rotation of
+        the current state (JSON-ready lists)."""
+        sp, s, cfg = self.sp, self.sp.system, self.cfg
+        X, om, ux = s.B.x, s.B.theta[:, 1], s.B.u[:, 0]
+        p_om = measure.cell_mean(cells, X, om)
+        p_ux = measure.cell_mean(cells, X, ux)
+        gset = measure.interface_set(X, s.M.body, cs.w_member, cs.w_wall, sp.walls["bottom"],
+                                     self.x_mid(), cfg.d50,
+                                     half_width=self._interface_half_width_d50(),
+                                     Lx=cfg.length if cfg.mode == "periodic" else None)
+        slip = float(np.mean(ux[gset])) if len(gset) else float("nan")
+        omega = float(np.mean(om[gset])) if len(gset) else float("nan")
+        e_vals = [c.e for c in measure.void_ratio_cells(cells, s.M.x, s.M.rad, z_wall=_saw_profile(cfg),
+                                                        z_ceiling=sp.top_height(),
+                                                        n_points=VOID_RATIO_POINTS)]
+        return {"u_box": self.u_x(), "z": cells.z.tolist(), "omega_profile": p_om.mean.tolist(),
+                "u_profile": p_ux.mean.tolist(), "count": p_om.count.tolist(),
+                "void_ratio": np.asarray(e_vals, float).tolist(), "slip_u": slip,
+                "omega_interface": omega, "n_interface": int(len(gset))}
 
     def x_mid(self) -> float:
         """x [m] of the middle of the measured region (box mode: it moves with the box)."""
@@ -246,7 +285,11 @@ class ShearRun:
                 break
             n = chunk_steps(int(math.ceil((cfg.u_max - u) / (v * s.dt))), hist_steps)
             t_chunk = time.time()
+            z_before = float(s.WS.disp[self.sp.top, 2])
+            t_before = s.time
             s.run(max(n, 1))
+            if cfg.mode == "box" and cfg.lateral_walls == "follow":
+                self._follow_top(z_before, t_before)
             u = self.u_x()
             row = self.global_row()
             history.append(row)
@@ -255,10 +298,6 @@ class ShearRun:
                 st["snap_index"] += 1
                 st["next_snap"] += cfg.snapshot_du
             self._sample_residual(u)
-            if abs(u - cfg.profile_u) < 0.5 * v * s.dt * hist_steps + U_TOL or \
-                    (u >= cfg.profile_u and "profile" not in st):
-                if "profile" not in st:
-                    st["profile"] = self.profile_snapshot()
             if checkpoint_cb is not None and time.time() - last_ckpt > cfg.checkpoint_s:
                 st["t_shear_s"] += time.time() - t_run
                 t_run = time.time()
@@ -267,57 +306,32 @@ class ShearRun:
             if progress_bar is not None:  # last: an interrupt here loses nothing
                 progress_bar(u, row, max(n, 1) / max(time.time() - t_chunk, MIN_CHUNK_S))
         st["t_shear_s"] += time.time() - t_run
-        if "profile" not in st:
-            st["profile"] = self.profile_snapshot()
+        if not st["residual_samples"]:      # a window too short for any row: the last state
+            self._sample_residual(cfg.residual[1], force=True)
 
-    def _sample_residual(self, u: float):
+    def _follow_top(self, z_before: float, t_before: float):
+        """Lateral walls rising and sinking with the top plate: over the next chunk they move
+        vertically at the top's mean velocity of the chunk just run (they trail the plate by
+        one history interval, a few micrometres)."""
+        sp, s = self.sp, self.sp.system
+        vz = (float(s.WS.disp[sp.top, 2]) - z_before) / max(s.time - t_before, MIN_CHUNK_S)
+        for name in ("left", "right"):
+            s.set_wall_velocity(sp.walls[name], (self.cfg.shear_velocity, 0.0, vz))
+
+    def _sample_residual(self, u: float, force: bool = False):
         """An interface sample when u_x passes the next of ``residual_snapshots`` evenly
-        spaced points of the residual window."""
+        spaced points of the residual window (``force``: now)."""
         cfg, st = self.cfg, self.state
         res_lo, res_hi = cfg.residual
         res_every = (res_hi - res_lo) / max(cfg.residual_snapshots - 1, 1)
         nxt = res_lo + len(st["residual_samples"]) * res_every
-        if res_lo - U_TOL <= u and u >= nxt - U_TOL and len(st["residual_samples"]) < cfg.residual_snapshots:
+        if force or (res_lo - U_TOL <= u and u >= nxt - U_TOL
+                     and len(st["residual_samples"]) < cfg.residual_snapshots):
             smp = self.interface_sample()
-            st["residual_samples"].append({"u_x": u, "n": smp["n"], "t": smp["t"], "m": smp["m"],
-                                           "sigma": smp["sigma"].tolist()})
-
-    def profile_snapshot(self) -> dict:
-        """Profiles across the height and the interface kinematics (A, B) at this state."""
-        sp, s, cfg = self.sp, self.sp.system, self.cfg
-        periodic = cfg.mode == "periodic"
-        cells = self.cells()
-        X = s.B.x
-        om = s.B.theta[:, 1]
-        ux = s.B.u[:, 0]
-        p_om = measure.cell_mean(cells, X, om)
-        p_ux = measure.cell_mean(cells, X, ux)
-        ratio = np.where(np.abs(p_ux.mean) > 0, p_om.mean * cfg.d50 / np.where(p_ux.mean == 0, 1, p_ux.mean),
-                         np.nan)
-        cs = s.contacts()
-        gset = measure.interface_set(X, s.M.body, cs.w_member, cs.w_wall, sp.walls["bottom"],
-                                     self.x_mid(), cfg.d50,
-                                     half_width=self._interface_half_width_d50(),
-                                     Lx=cfg.length if periodic else None)
-        u_box = self.u_x()
-        slip, B = measure.slip_and_B(ux[gset], u_box)
-        omega, A = measure.rotation_and_A(om[gset], slip, cfg.d50)
-        # void ratio per cell (union of member spheres, wall volume removed)
-        e_vals = [c.e for c in measure.void_ratio_cells(cells, s.M.x, s.M.rad, z_wall=_saw_profile(cfg),
-                                                        z_ceiling=sp.top_height(),
-                                                        n_points=VOID_RATIO_POINTS)]
-        t_s = measure.shear_zone_thickness(cells.z, p_om.mean)
-        finite = np.isfinite(p_om.mean)
-        # the 5 % level not reached below the top: the zone spans the specimen (lower bound)
-        t_s_min = float(cells.z[finite][-1]) if (t_s != t_s and finite.any()) else t_s
-        return {"u_x": u_box, "z": cells.z.tolist(), "omega": p_om.mean.tolist(),
-                "u": p_ux.mean.tolist(), "count": p_om.count.tolist(),
-                "omega_d50_over_u": np.asarray(ratio).tolist(),
-                "void_ratio": np.asarray(e_vals, float).tolist(),
-                "t_s": t_s, "t_s_min": t_s_min, "slip_u": slip, "B": B,
-                "omega_interface": omega, "A": A,
-                "n_interface": int(len(gset))}
-
+            if cfg.save_residual_states and self.state_path is not None:
+                k = len(st["residual_samples"])
+                self.sp.system.save(self.state_path(k), extra={"X0": self.X0})
+            st["residual_samples"].append({**smp, "u_x": u, "sigma": smp["sigma"].tolist()})
 
 # ============================================================================ run folder
 def _open_folder(folder: str, cfg: ShearBoxConfig, resume: bool):
@@ -354,6 +368,7 @@ class _Session:
 
     def _attach(self, sp: Specimen, run: ShearRun, history):
         self.sp, self.run, self.history = sp, run, history
+        run.state_path = lambda k: self.path(RESIDUAL_STATE.format(k))
         sp.system.fail_path = self.path("failed_state.npz")
         self.pvd = list(run.state.get("pvd", []))
 
