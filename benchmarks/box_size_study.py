@@ -25,7 +25,9 @@ import numpy as np
 #: the study's common settings: the quick preset's grains and loading, box mode, sheared
 #: to 5 mm with the residual window 4-5 mm (the rough-wall phi_w is flat from about 3 mm on
 #: in the quick runs; 7 mm would cost 40 % more)
-COMMON = {"mode": '"box"', "u_max": "5e-3", "residual": "[4e-3,5e-3]", "threads": "1"}
+COMMON = {"mode": '"box"', "u_max": "5e-3", "residual": "[4e-3,5e-3]", "threads": "1",
+          "lateral_walls": '"held"', "length": "16e-3", "width": "3e-3", "height": "10e-3",
+          "dt_safety": "0.7", "inertial_number": "6.5e-4"}
 #: name -> (R_n, overrides)
 CASES = {
     "rn1_L8": (1.0, {"length": "8e-3"}),

@@ -7,6 +7,7 @@ Cundall damping 0.08 (a few flops per sphere; LAMMPS/LIGGGHTS ran undamped).
 
     python benchmarks/dem_throughput.py --packing packing_10000.txt --steps 4000 --threads 1
     python benchmarks/dem_throughput.py --packing packing_10000.txt --steps 2000 --clumps
+    python benchmarks/dem_throughput.py --packing packing_10000.txt --steps 2000 --profile
 
 ``--clumps`` replaces every sphere by the paper's 4-sphere clump of the same volume
 (equivalent diameter), relaxes the overlaps this creates, and reports member-sphere-steps.
@@ -46,6 +47,8 @@ def main(argv=None):
     ap.add_argument("--settle", type=int, default=100)
     ap.add_argument("--clumps", action="store_true", help="replace spheres by 4-sphere clumps")
     ap.add_argument("--dt", type=float, default=3.0e-7)
+    ap.add_argument("--profile", action="store_true",
+                    help="then run the timed steps again with the phase timers and print where the time goes")
     ap.add_argument("--cold", action="store_true",
                     help="compile into an empty Numba cache, so that compile_s is the full compilation")
     a = ap.parse_args(argv)
@@ -95,6 +98,17 @@ def main(argv=None):
     print(f"contacts per body {z0:.3f} -> {z1:.3f}; list entries per member "
           f"{len(s.P.pj) / n:.2f}; rebuilds in timed phase {s.n_rebuilds - rb0}")
     print(f"timed {a.steps} steps in {t_loop:.3f} s = {t_loop / a.steps * 1e3:.3f} ms/step")
+    if a.profile:
+        from dem.profile import StepProfile
+
+        prof = StepProfile()
+        s.run(a.steps, profile=prof)
+        b = prof.breakdown()
+        print(f"profiled rerun of {a.steps} steps: {b['run_s']:.3f} s "
+              f"(timer overhead {b['run_s'] / t_loop - 1:+.1%} of the timed run), "
+              f"{b['rebuilds']} rebuilds")
+        for k, v in b["seconds"].items():
+            print(f"  {k:15s} {v * 1e3 / a.steps:8.4f} ms/step  {100 * b['share'][k]:5.1f} %")
     print(f"sphere_steps_per_s={n * a.steps / t_loop:.4g}")
 
 

@@ -135,7 +135,7 @@ def test_cross_field_checks():
     with pytest.raises(ConfigError, match="must not exceed d_max"):
         sb.make_config("quick", overrides={"d_min": 8e-4})
     with pytest.raises(ConfigError, match="whole number of grooves"):
-        sb.make_config("quick", overrides={"length": 8.5e-3})
+        sb.make_config("quick_periodic", overrides={"length": 8.5e-3})
     with pytest.raises(ConfigError, match="residual window"):
         sb.make_config("quick", overrides={"residual": [6e-3, 8e-3]})
     with pytest.raises(ConfigError, match="residual window"):
@@ -177,7 +177,7 @@ def test_old_config_json_stays_equal():
            "servo_vmax_factor": 5.0, "dt_safety": 0.7, "history_du": 5e-05,
            "snapshot_du": 0.001, "residual_snapshots": 5, "checkpoint_s": 120.0,
            "template": "paper", "seed": 1, "threads": 0}
-    cfg = sb.make_config("quick", 0.5, "spheres")
+    cfg = sb.make_config("quick_periodic", 0.5, "spheres")
     added = {"lateral_walls", "save_residual_states"}    # fields of 2026-12-18, at their defaults
     assert set(cfg.to_dict()) - set(old) == added and set(old) <= set(cfg.to_dict())
     now = json.loads(json.dumps(cfg.to_dict()))

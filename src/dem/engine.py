@@ -10,6 +10,7 @@ Units SI.
 from __future__ import annotations
 
 import math
+import time
 import warnings
 
 import numpy as np
@@ -94,11 +95,17 @@ def rebuild(s) -> None:
     s.n_rebuilds += 1
 
 
-def run(s, nsteps: int, callback=None, every: int = 0, progress=None) -> None:
+#: run_steps' timers argument when no profile is taken
+_NO_TIMERS = np.zeros(0)
+
+
+def run(s, nsteps: int, callback=None, every: int = 0, progress=None, profile=None) -> None:
     """Advance ``nsteps`` steps; ``callback(system)`` every ``every`` steps.
 
     A callback may return True to stop early.  ``progress(n)`` is called with the number
-    of steps done after each chunk.  On non-finite or runaway motion (a body faster than
+    of steps done after each chunk.  ``profile``: a :class:`dem.profile.StepProfile` that
+    accumulates the time of every phase of the step loop, of the neighbour-list rebuilds
+    and of the work between chunks (docs/engine.md, "Where the time goes").  On non-finite or runaway motion (a body faster than
     RUNAWAY_FRACTION r_min/dt) or a wall-slot overflow the state at the last chunk
     boundary is saved to ``system.fail_path`` (default ``failed_state.npz`` in the current
     directory) and :class:`SimulationError` is raised with the step number.
@@ -113,24 +120,37 @@ def run(s, nsteps: int, callback=None, every: int = 0, progress=None) -> None:
     s.finalize()
     numba.set_num_threads(s.threads)
     clock = np.array([s.time, float(s.step)])
+    timers = profile.cycles if profile is not None else _NO_TIMERS
+    t_start = time.perf_counter()
     remaining = nsteps
     while remaining > 0:
         n = min(remaining, RUN_CHUNK)
         if every:
             n = min(n, every - s.step % every)
         snap = dio.state_dict(s, light=True)
-        status, done = run_steps(n, s.B, s.M, s.P, s.G, s.WS, s.WR, s.WK, s.C, s.S, s.BUF, clock)
+        t0 = time.perf_counter()
+        status, done = run_steps(n, s.B, s.M, s.P, s.G, s.WS, s.WR, s.WK, s.C, s.S, s.BUF, clock,
+                                 timers)
+        t1 = time.perf_counter()
         s.time, s.step = float(clock[0]), int(round(clock[1]))
         remaining -= done
         if progress is not None:
             progress(done)
         if status == REBUILD:
             rebuild(s)
+            if profile is not None:
+                profile.rebuild_s += time.perf_counter() - t1
+                profile.rebuilds += 1
         elif status in (BAD, OVERFLOW):
             _fail(s, snap, status == BAD)
+        if profile is not None:
+            profile.loop_s += t1 - t0
+            profile.steps += done
         if every and callback is not None and s.step % every == 0:
             if callback(s):
                 break
+    if profile is not None:
+        profile.run_s += time.perf_counter() - t_start
 
 
 def _fail(s, snap: dict, bad_motion: bool):

@@ -11,11 +11,14 @@ import math
 from numba import njit
 
 from . import JIT
+from .cycles import cycles
 from .integrate import integrate_bodies
 from .pairs import pair_forces
 from .walls import wall_forces
 
 OK, REBUILD, BAD, OVERFLOW = 0, 1, 2, 3
+#: the phases of ``timers`` (cycle counts added per phase when timers is not empty)
+PHASES = ("pair_forces", "wall_forces", "servo", "integrate", "checks")
 
 
 @njit(**JIT)
@@ -72,16 +75,23 @@ def servo_and_move(WS, WK, dt):
 
 
 @njit(**JIT)
-def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock):
-    """Advance up to nsteps steps; returns (status, steps_done).  clock = [time, step]."""
+def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock, timers):
+    """Advance up to nsteps steps; returns (status, steps_done).  clock = [time, step];
+    ``timers`` (len(PHASES) float64, or empty: off): cycles spent per phase are added."""
     skin = S.skin
     dt = S.dt
+    timed = timers.shape[0] > 0
+    c0 = cycles() if timed else 0
     for n in range(nsteps):
         pair_forces(P.chunk_rows, P.row_start, P.pj, P.state, P.fs, P.n, P.mr,
                     M.x, M.v, M.w, M.rad, M.mat,
                     C.E, C.nu, C.tanphi, C.roll_on, C.roll_beta, C.roll_eta,
                     S.period, dt, C.stiff_mode, C.kn, C.ks, C.reproject,
                     BUF.f, BUF.t)
+        if timed:
+            c1 = cycles()
+            timers[0] += c1 - c0
+            c0 = c1
         if WR.rows.shape[0] > 0:
             wall_forces(WR.chunk_r, WR.rows, WR.start, WR.feat,
                         M.x, M.x0, M.v, M.w, M.rad, M.mat,
@@ -93,11 +103,23 @@ def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock):
                         S.period, dt, C.stiff_mode, C.kn, C.ks, C.reproject, C.has_roll,
                         WK.sc_key, WK.sc_int, WK.sc_geo, WK.sc_slot,
                         BUF.f, BUF.t, WK.wf, WK.wt, WK.wk, WK.wn, WK.overflow)
+        if timed:
+            c1 = cycles()
+            timers[1] += c1 - c0
+            c0 = c1
         servo_and_move(WS, WK, dt)
+        if timed:
+            c1 = cycles()
+            timers[2] += c1 - c0
+            c0 = c1
         integrate_bodies(B.x, B.v, B.q, B.w, B.L, B.m, B.I, B.flag, B.first, B.theta, B.u, B.F, B.T,
                          M.x, M.lever, M.pb, M.x0, M.v, M.w,
                          BUF.f, BUF.t, S.gravity, dt, S.damping, S.mass_scale, S.period,
                          BUF.disp2, BUF.bad, S.vmax, S.alias)
+        if timed:
+            c1 = cycles()
+            timers[3] += c1 - c0
+            c0 = c1
         clock[0] += dt
         clock[1] += 1.0
         bad = 0
@@ -121,6 +143,10 @@ def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock):
             ddy = WS.disp[w, 1] - WS.disp0[w, 1]
             ddz = WS.disp[w, 2] - WS.disp0[w, 2]
             wmax = max(wmax, math.sqrt(ddx * ddx + ddy * ddy + ddz * ddz))
+        if timed:
+            c1 = cycles()
+            timers[4] += c1 - c0
+            c0 = c1
         if 2.0 * dmax > skin or dmax + wmax > skin:
             return REBUILD, n + 1
     return OK, nsteps
