@@ -120,3 +120,29 @@ def test_mechanical_coordination_leaves_rattlers_out_as_yade_does():
     # (sum n_c - N1)/(N - N0 - N1) = (0 + 1 + 3 + 4 + 4 - 1)/(5 - 1 - 1)
     assert wm.mechanical_coordination([0, 1, 3, 4, 4]) == pytest.approx(11 / 3)
     assert math.isnan(wm.mechanical_coordination([0, 1, 1]))
+
+
+def test_a_sliding_block_has_no_zone_whatever_its_rotation_noise():
+    h, w = _profile(6.0, width_d50=1.0, n=24)
+    z = wm.shear_zone(h, w, h_g=0.01 * D50, d50=D50)
+    assert wm.zone_state(z, B=0.96) == "sliding"
+    assert wm.zone_state(z, B=0.5) == "detached"
+    assert wm.zone_state(wm.shear_zone(*_profile(0.5), h_g=0.01 * D50, d50=D50), 0.5) == "attached"
+    assert wm.zone_state(wm.shear_zone(h, -w, h_g=0.0, d50=D50), 0.5) == "none"
+
+
+@pytest.mark.parametrize("alpha_deg", [0.0, 14.0, 26.6, 45.0])
+def test_on_a_flank_the_normal_force_adds_to_t_but_not_to_m(alpha_deg):
+    """A sphere pushed against a flank of inclination alpha (the teeth of R_n: tan alpha =
+    R_n for s_g = 2 d50) by F_n with friction F_t: t' = F_n sin a + F_t cos a but
+    m' = R F_t (the normal force passes through the centre), so in the force readings
+    C = (d50/R)(F_n sin a / F_t + cos a) grows with the roughness from d50/R."""
+    a = math.radians(alpha_deg)
+    Fn, Ft = 1.0, math.tan(math.radians(18.0))        # sliding at the wall friction
+    n = np.array([-math.sin(a), 0.0, math.cos(a)])    # flank normal into the sphere
+    f = Fn * n - Ft * np.array([math.cos(a), 0.0, math.sin(a)])
+    X = np.array([[0.0, 0.0, R]])
+    args = dict(_one_sphere(), w_force=f[None], w_point=X - R * n[None])
+    c = wm.combine_readings([wm.moment_readings(**args)], D50)
+    expected = D50 / R * (Fn * math.sin(a) / Ft + math.cos(a))
+    assert c["sum.force.grain"] == pytest.approx(expected, rel=1e-12)

@@ -18,7 +18,8 @@ from .measure import _window, min_image
 
 __all__ = ["C_AVERAGES", "C_MOMENTS", "C_LEVERS", "C_DEFAULT", "c_variant_names",
            "moment_readings", "combine_readings", "ShearZone", "shear_zone",
-           "ATTACH_GAP_D50", "SLIP_RESOLVABLE_D50", "resolvable_A", "mechanical_coordination"]
+           "ATTACH_GAP_D50", "SLIDING_B", "SLIP_RESOLVABLE_D50", "resolvable_A",
+           "zone_state", "mechanical_coordination"]
 
 #: the readings of "the moments were evaluated by multiplying the tangential and normal
 #: contact forces by their distance from the gravity centres" (P section 4.2):
@@ -38,6 +39,9 @@ C_DEFAULT = "sum.total.grain"
 #: maximum) lies within this many d50 above the tooth tips: a d_max = 1.5 d50 grain layer
 #: plus half a 1 d50 profile cell
 ATTACH_GAP_D50 = 2.0
+#: B at or above this: the specimen slides on the wall as a block and its rotation profile
+#: is grain rattling (+-0.03 rad at R_n = 0.01 in the ci preset, peak anywhere): no zone
+SLIDING_B = 0.95
 #: A = omega d50/u is reported only where the mean wall slip is at least this many d50:
 #: below it the slip is the grains' rattling in their grooves, not sliding (at R_n = 1 a
 #: slip of 0.001 u_x = 7 um gave A = 0.89 and, one seed later, -0.74)
@@ -154,6 +158,16 @@ def shear_zone(h, omega, h_g: float, d50: float, frac: float = 0.05) -> ShearZon
     attached = z_lo <= h_g + ATTACH_GAP_D50 * d50
     t_s = z_hi if attached else nan
     return ShearZone(bool(attached), t_s, z_lo, z_hi, float(h[i]), not above.size)
+
+
+def zone_state(zone: ShearZone, B: float) -> str:
+    """"sliding" (B >= SLIDING_B: no shear zone above the wall), "attached", "detached", or
+    "none" (no positive rotation)."""
+    if math.isfinite(B) and B >= SLIDING_B:
+        return "sliding"
+    if not math.isfinite(zone.z_peak):
+        return "none"
+    return "attached" if zone.attached else "detached"
 
 
 def resolvable_A(omega: float, slip: float, d50: float) -> float | None:

@@ -137,22 +137,24 @@ class ShearBoxConfig(GrainConfig):
 PRESETS = {
     # the paper: 100 x 5 x 20 mm box, u_x to 8 mm, residual state at 7 mm (hours)
     "paper": dict(mode="box", length=0.1, width=5e-3, height=0.02, u_max=8e-3,
-                  residual=(6.5e-3, 7.5e-3), u_profile=7e-3, lateral_walls="follow"),
+                  residual=(6.5e-3, 7.5e-3), u_profile=7e-3),
     # the paper's test at reduced size (docs/shear_box.md, the box-size study): box mode,
-    # 32 x 6 x 20 d50, sheared to 10 d50 with the residual window 8-10 d50 (minutes)
+    # 32 x 6 x 20 d50, lateral walls held at their height, sheared to 10 d50 with the
+    # residual window 8-10 d50 (minutes)
     # (designed for I = 6.5e-4: the measured zone I of single history rows fluctuates up to
     # 1.4x the design value, and must stay below 1e-3)
     "quick": dict(mode="box", length=16e-3, width=3e-3, height=10e-3, u_max=5e-3,
-                  residual=(4e-3, 5e-3), lateral_walls="follow", dt_safety=0.7,
+                  residual=(4e-3, 5e-3), dt_safety=0.7,
                   inertial_number=6.5e-4),
     # the reduced test before 2026-12-18: periodic in x with a rough top plate (an infinite
     # interface between two rough walls: the zone may leave the bottom wall on rough walls)
     "quick_periodic": dict(mode="periodic", length=8e-3, width=3e-3, height=10e-3, u_max=7e-3,
                            residual=(6e-3, 7e-3), dt_safety=0.7, inertial_number=6.5e-4),
     # the default-run test of eqs 7-9 (tests/test_wall_laws_from_dem.py): a box of
-    # 12 x 6 x 8 d50 sheared 4 d50 at I = 1e-3 (about a minute per case)
-    "ci": dict(mode="box", length=6e-3, width=3e-3, height=4e-3, u_max=2e-3,
-               residual=(1.5e-3, 2e-3), lateral_walls="follow", inertial_number=1e-3,
+    # 16 x 6 x 10 d50 sheared 4 d50 at I = 1e-3 (about a minute per case; at 12 d50 long
+    # the slip at R_n = 1 read B = 0.21-0.24 against 0.05 at 16 d50 and in quick)
+    "ci": dict(mode="box", length=8e-3, width=3e-3, height=5e-3, u_max=2e-3,
+               residual=(1.5e-3, 2e-3), inertial_number=1e-3,
                snapshot_du=1e-3),
     # tests only: a few hundred grains, fast loading (not quasi-static)
     "tiny": dict(mode="periodic", length=4e-3, width=3e-3, height=4e-3, u_max=6e-4,

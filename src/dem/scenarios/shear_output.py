@@ -175,18 +175,20 @@ def _write_profiles(run: "ShearRun", p: dict, folder) -> None:
 
 
 def _zone_results(p: dict, d50: float) -> dict:
-    """t_s (attached zones only) and where the zone lies, in d50."""
+    """t_s (attached zones only) and where the zone lies, in d50 (docs/measurements.md)."""
     zn = p["zone"]
+    state = wall_measures.zone_state(zn, p["B"])
 
     def d(v):
         return _finite(v / d50) if v == v else None
 
-    t_s = zn.t_s if zn.attached else float("nan")
+    attached = state == "attached"
+    t_s = zn.t_s if attached else float("nan")
     return {"t_s_d50": d(t_s),
             # the 5 % level not reached below the top: the zone spans the specimen (lower bound)
             "t_s_min_d50": (_finite(p["z"][np.isfinite(p["omega"])][-1] / d50)
-                            if zn.attached and zn.reaches_top else d(t_s)),
-            "zone_attached": bool(zn.attached), "zone_lo_d50": d(zn.z_lo),
+                            if attached and zn.reaches_top else d(t_s)),
+            "zone_state": state, "zone_attached": attached, "zone_lo_d50": d(zn.z_lo),
             "zone_hi_d50": d(zn.z_hi), "zone_peak_d50": d(zn.z_peak)}
 
 

@@ -84,6 +84,8 @@ class ShearRun:
         self.u_prev = None      #: (time [s], x-displacements [m]) at the previous history row
         #: k -> path of the engine state of residual sample k (None: not saved)
         self.state_path = None
+        #: a dem.profile.StepProfile to time the step loop with (None: not timed)
+        self.profile = None
 
     def checkpoint_arrays(self) -> dict:
         d = {"X0": self.X0}
@@ -287,7 +289,7 @@ class ShearRun:
             t_chunk = time.time()
             z_before = float(s.WS.disp[self.sp.top, 2])
             t_before = s.time
-            s.run(max(n, 1))
+            s.run(max(n, 1), profile=self.profile)
             if cfg.mode == "box" and cfg.lateral_walls == "follow":
                 self._follow_top(z_before, t_before)
             u = self.u_x()
