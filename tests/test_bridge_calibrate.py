@@ -443,3 +443,33 @@ def test_misfit_beyond_tol_exit_2_nothing_written(tmp_path, capsys):
     cap = capsys.readouterr()
     assert "phi_max [deg]" in cap.out and "cannot exceed 42.22 deg" in cap.err
     assert not out.exists()
+
+
+def test_default_options_are_dembc_calibrates_own_defaults():
+    """The pipeline calibrates with bridge.calibrate.DEFAULT_OPTIONS: the same choices as
+    `dembc calibrate` without options."""
+    import argparse
+
+    from bridge.calibrate import DEFAULT_OPTIONS
+    from bridge.commands import calibrate as cmd
+
+    p = argparse.ArgumentParser()
+    cmd.add_arguments(p)
+    a = p.parse_args(["run"])
+    assert DEFAULT_OPTIONS == {"mode": a.element.replace("-", "_"), "dilatancy": a.dilatancy,
+                               "elastic": a.elastic, "pick": a.pick, "tol_deg": a.tol}
+
+
+def test_calibration_summary_is_the_calibrations_numbers(tmp_path):
+    from bridge.calibrate import calibration_summary
+
+    cal = calibrate_runs([T.read_run(r) for r in _runs(tmp_path)], 1e5, mode="plane_strain")
+    d = calibration_summary(cal)
+    json.dumps(d)                                   # plain numbers (the pipeline's record)
+    assert d["choice"] == cal.choice and d["used"] == list(cal.used) == ["sc100k"]
+    assert [f["run"] for f in d["fits"]] == ["sc100k", "sc400k"]
+    for f, fit in zip(d["fits"], cal.fits):
+        assert f["phi_max_deg"] == {"dem": fit.dem.phi_max_deg, "fe": fit.fe.phi_max_deg}
+        assert f["phi_res_deg"] == {"dem": fit.dem.phi_res_deg, "fe": fit.fe.phi_res_deg}
+        assert f["used"] == (fit.label in cal.used) and f["E"] == fit.dem.E
+    assert d["params"]["phip_deg"] == cal.material.phip_deg and d["element"] == "plane_strain"

@@ -121,7 +121,7 @@ def test_the_pipeline_sends_its_fe_cases_to_the_scheduler(cluster, tmp_path):
             write_dem_case(out / "dem", "spheres", rn, preset_box=(4e-3, 3e-3, 4e-3),
                            u_max=6e-4, residual=(4e-4, 6e-4))
         s = make_settings(out, preset="tiny", rns=(1.0, 0.5, 0.25), models=("spheres",),
-                          overrides={"threads": 1}, scheduler=scheduler)
+                          overrides={"threads": 1}, scheduler=scheduler, fe_material="S0")
         fit_model(s, "spheres", log=lambda *a: None)
         st = run_fe(s, log=lambda *a: None)
         assert len(st.ran) == 3 and not st.failed

@@ -253,7 +253,7 @@ def _flat_C_pipeline(tmp_path, fe_bc="both"):
         r["C"], r["m_prime"] = c, r["t_prime"] * d["config"]["d50"] / c
         p.write_text(json.dumps(d))
     return out, make_settings(out, preset="tiny", rns=rns, models=("spheres",),
-                              overrides={"threads": 1}, fe_bc=fe_bc)
+                              overrides={"threads": 1}, fe_bc=fe_bc, fe_material="S0")
 
 
 def test_pipeline_fails_the_cases_that_need_an_unusable_law_and_goes_on(tmp_path):

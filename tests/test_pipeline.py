@@ -3,7 +3,9 @@
 Most tests write synthetic DEM run folders (test_report.write_dem_case) so that the DEM
 stage is skipped; the FE layers are real (the tiny preset's 4 mm layer sheared 0.6 mm:
 about a second each).  One test runs two real tiny DEM cases in the worker pool, kills the
-pipeline in the middle and reruns it.
+pipeline in the middle and reruns it.  These tests are about the DEM, fit and FE stages and
+use the generic FE material (``fe_material="S0"``: no triax, no calibration); the triax and
+calibrate stages and the default calibrated material are tests/test_pipeline_triax.py's.
 """
 from __future__ import annotations
 
@@ -32,11 +34,14 @@ def never(*a):
     raise AssertionError(f"the DEM stage should have been skipped, it ran {a[:2]}")
 
 
-def synthetic(tmp_path, rns=(1.0, 0.5, 0.25), model="spheres"):
+def synthetic(tmp_path, rns=(1.0, 0.5, 0.25), model="spheres", fe_material="S0"):
+    """Synthetic tiny DEM folders of ``model`` at ``rns`` under tmp_path/out/dem and the
+    settings of a pipeline over them (the generic FE material S0 unless told)."""
     out = tmp_path / "out"
     for rn in rns:
         write_dem_case(out / "dem", model, rn, **TINY)
-    s = make_settings(out, preset="tiny", rns=rns, models=(model,), overrides={"threads": 1})
+    s = make_settings(out, preset="tiny", rns=rns, models=(model,), overrides={"threads": 1},
+                      fe_material=fe_material)
     return out, s
 
 
@@ -105,7 +110,8 @@ def test_fit_fe_report_from_run_folders_then_a_rerun_touches_nothing(tmp_path):
 
 def test_interrupted_dem_stage_resumes_without_redoing_finished_cases(tmp_path):
     out = tmp_path / "out"
-    s = make_settings(out, preset="tiny", rns=(1.0, 0.5, 0.25), models=("spheres",))
+    s = make_settings(out, preset="tiny", rns=(1.0, 0.5, 0.25), models=("spheres",),
+                      fe_material="S0")
     calls = []
 
     def runner(model, rn, folder, preset, ov, threads, interrupt_at=2):
@@ -228,7 +234,8 @@ def test_case_folder_with_other_settings_is_refused(tmp_path):
     (["--rn", "a,b"], "expected comma-separated numbers"),
     (["--model", "grains"], "--model 'grains': must be clumps or spheres"),
     (["--jobs", "0"], "--jobs 0: must be an integer >= 1"),
-    (["--material", "no_such.toml"], "no such file"),
+    (["--fe-material", "no_such.toml"], "--fe-material 'no_such.toml': not a word the "
+                                         "pipeline knows and no such file; valid: calibrated"),
     (["--set", "u_max"], "expected KEY=VALUE"),
 ])
 def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys, args, words):
@@ -251,7 +258,7 @@ def test_real_tiny_pipeline_killed_midway_and_rerun(tmp_path):
     skips it (its stats.json untouched) and completes the rest."""
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "bridge.cli", "pipeline", "--preset", "tiny", "--rn", "0.01,1",
-           "--set", "threads=1", "-o", str(out)]
+           "--set", "threads=1", "--fe-material", "S0", "-o", str(out)]
     first = out / "dem" / "spheres_rn0.01" / "stats.json"
     second = out / "dem" / "spheres_rn1"
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -280,30 +287,58 @@ def test_real_tiny_pipeline_killed_midway_and_rerun(tmp_path):
     assert "report" in r3.stdout and "up to date, skipped" in r3.stdout
 
 
-def test_failing_fe_case_is_reported_and_the_rest_goes_on(tmp_path):
+def test_failing_fe_case_is_reported_and_the_rest_goes_on(tmp_path, monkeypatch):
+    import bridge.pipeline_fe as P                  # the FE stage's module calls run_layer_case
+
     out, _ = synthetic(tmp_path, rns=(1.0, 0.5, 0.25))
-    bad = tmp_path / "bad.toml"
-    bad.write_text("G = 30e6\nbogus_key = 1\n")
+    good = tmp_path / "good.toml"
+    good.write_text("G = 30e6\n")
     s = make_settings(out, preset="tiny", rns=(1.0, 0.5, 0.25), models=("spheres",),
-                      material=str(bad))
+                      fe_material=str(good))
+    real = P.run_layer_case
+
+    def fails_at_half(case, folder, **kw):
+        if case.rn == 0.5:
+            raise ValueError("the layer broke at R_n = 0.5")
+        return real(case, folder, **kw)
+
+    monkeypatch.setattr(P, "run_layer_case", fails_at_half)
     summ = run_pipeline(s, log=lambda *a: None, dem_runner=never)
     fe = summ.stages[1]
-    assert len(fe.failed) == 3 and summ.failed == 3 and summ.report == "ran"
-    assert all("bogus_key" in err for _, err in fe.failed)
+    assert fe.failed == [("spheres_rn0.5_kinematic", "the layer broke at R_n = 0.5")]
+    assert sorted(fe.ran) == ["spheres_rn0.25_kinematic", "spheres_rn1_fixed"]
+    assert summ.failed == 1 and summ.report == "ran"
     assert (out / "fe" / "spheres_rn0.5_kinematic" / "error.txt").is_file()
     assert (out / "laws_spheres.json").is_file()                     # the fit went on
     md = (out / "report.md").read_text()
-    assert "spheres_rn0.5_kinematic failed** (" in md and "bogus_key" in md
-    # with a good material the failed cases run, the stamp of each records it
-    good = tmp_path / "good.toml"
-    good.write_text("G = 30e6\n")
-    s2 = make_settings(out, preset="tiny", rns=(1.0, 0.5, 0.25), models=("spheres",),
-                       material=str(good))
-    summ2 = run_pipeline(s2, log=lambda *a: None, dem_runner=never)
-    assert summ2.failed == 0 and len(summ2.stages[1].ran) == 3
-    stamp = json.loads((out / "fe" / "spheres_rn0.5_kinematic" / "pipeline_stamp.json").read_text())
+    assert "spheres_rn0.5_kinematic failed** (" in md and "the layer broke" in md
+    # the next call reruns only the failed case; its stamp and result.json record the material
+    monkeypatch.setattr(P, "run_layer_case", real)
+    summ2 = run_pipeline(s, log=lambda *a: None, dem_runner=never)
+    assert summ2.failed == 0 and summ2.stages[1].ran == ["spheres_rn0.5_kinematic"]
+    folder = out / "fe" / "spheres_rn0.5_kinematic"
+    stamp = json.loads((folder / "pipeline_stamp.json").read_text())
     assert stamp["layer"]["material"] == str(good)
-    assert not (out / "fe" / "spheres_rn0.5_kinematic" / "error.txt").exists()
+    from dembc_common.files import sha256
+
+    res = json.loads((folder / "result.json").read_text())
+    assert res["material_source"] == {"name": "file", "path": str(good), "sha256": sha256(good)}
+    assert res["material"]["G"] == 30e6
+    assert not (folder / "error.txt").exists()
+
+
+def test_a_material_file_that_is_not_one_is_refused_before_anything_is_written(tmp_path,
+                                                                               capsys):
+    out = tmp_path / "out"
+    bad = tmp_path / "bad.toml"
+    bad.write_text("G = 30e6\nbogus_key = 1\n")
+    with pytest.raises(ValueError, match="--fe-material .*bad.toml.*: not a material file "
+                                         r"\(.*bogus_key"):
+        make_settings(out, preset="tiny", fe_material=str(bad))
+    assert main(["pipeline", "--preset", "tiny", "--fe-material", str(bad), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bogus_key" in err[0] and "valid: calibrated" in err[0]
+    assert not out.exists()
 
 
 def test_pipeline_and_report_modules_import_light():
@@ -322,7 +357,7 @@ def test_dem_option_reuses_a_sweep_folder_through_a_link(tmp_path, capsys):
         write_dem_case(sweep, "spheres", rn, **TINY)
     out = tmp_path / "out"
     s = make_settings(out, preset="tiny", rns=(1.0, 0.5, 0.25), models=("spheres",),
-                      overrides={"threads": 1}, dem=sweep)
+                      overrides={"threads": 1}, dem=sweep, fe_material="S0")
     summ = run_pipeline(s, log=lambda *a: None, dem_runner=never)
     assert summ.failed == 0 and [len(st.skipped) for st in summ.stages][0] == 3
     assert (out / "dem").is_symlink() and os.path.realpath(out / "dem") == os.path.realpath(sweep)
@@ -336,7 +371,8 @@ def test_dem_option_reuses_a_sweep_folder_through_a_link(tmp_path, capsys):
     other.mkdir()
     with pytest.raises(ValueError, match="already exists and is not"):
         run_pipeline(make_settings(out, preset="tiny", rns=(1.0,), models=("spheres",),
-                                   dem=other), log=lambda *a: None, dem_runner=never)
+                                   dem=other, fe_material="S0"), log=lambda *a: None,
+                     dem_runner=never)
     assert main(["pipeline", "--preset", "tiny", "--dem", str(tmp_path / "nope"),
                  "-o", str(tmp_path / "o2")]) == 2
     err = capsys.readouterr().err.strip().splitlines()

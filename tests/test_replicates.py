@@ -327,7 +327,7 @@ def test_pipeline_with_seeds_fits_the_weighted_means_and_reports_error_bars(tmp_
     out = tmp_path / "out"
     _write_replicates(out / "dem")
     s = make_settings(out, preset="tiny", rns=(1.0, 0.5, 0.25), models=("spheres",),
-                      overrides={"threads": 1}, seeds=(1, 2, 3))
+                      overrides={"threads": 1}, seeds=(1, 2, 3), fe_material="S0")
     bars = []
     real = matplotlib.axes.Axes.errorbar
 

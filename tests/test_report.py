@@ -254,7 +254,7 @@ def test_missing_pieces_are_listed_not_fatal(tmp_path):
     assert "**No FE layers found**" in md and "_No FE layers found._" in md
     assert "the paper's eqs 7–9 are used** (not fitted (no laws file))" in md
     figs = json.loads((out / "report" / "report.json").read_text())["figures"]
-    assert "profiles" in figs and "fe_phi" not in figs               # DEM profiles only
+    assert "profiles" in figs and "fe_dem_spheres" not in figs       # DEM profiles only
     for p in figs.values():
         assert (out / p).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"]({p})" in md
@@ -365,3 +365,40 @@ def test_figures_are_written_atomically(tmp_path, monkeypatch):
         figures.fig_friction(collect(out), out / "report")
     assert png.read_bytes() == old
     assert not [p.name for p in (out / "report").iterdir() if p.name.startswith(".")]
+
+
+def test_section_6_shows_fe_against_dem_per_model_and_the_fe_material(tmp_path):
+    """The per-model FE-vs-DEM figure, the FE cases table (what each applied, the material),
+    the checked FE-vs-DEM table and the material lines; an error.txt newer than result.json
+    makes the case failed (its last try failed)."""
+    out = make_out(tmp_path, models=("spheres",), rns=(1.0, 0.5))
+    s = json.loads((out / "pipeline.json").read_text())
+    s["fe_material"] = "calibrated"
+    (out / "pipeline.json").write_text(json.dumps(s))
+    for f in (out / "fe").glob("*/result.json"):
+        d = json.loads(f.read_text())
+        d["material_source"] = {"name": "S0", "path": None, "sha256": None}
+        f.write_text(json.dumps(d))
+    write_report(out)
+    md = (out / "report.md").read_text()
+    sec = md_section(md, "6. ")
+    assert "![spheres: FE against DEM at each R_n](report/fig_fe_dem_spheres.png)" in sec
+    assert "clumps: FE against DEM" not in sec                 # no clumps FE case: no figure
+    dem = stats_of(out, "spheres", 0.5)
+    k = md_rows(sec, "spheres")
+    cases = [r for r in k if len(r) == 9 and r[2] == "kinematic"]      # the FE cases table
+    assert cases == [["spheres", "0.5", "kinematic", "0.2, 0.5, 2 (eqs 7–9)", "–", "S0", "10",
+                      "7", "converged"]]                      # no laws file: eqs 7-9
+    checked = [r for r in k if len(r) == 19]                  # the FE-vs-DEM table
+    row = next(r for r in checked if r[1] == "0.5")
+    # the synthetic stats.json has no residual window: the FE's value at U (*) is used
+    d_pk = 40.0 - dem["phi_peak_deg"]
+    assert row[3:7] == ["40.0", f"{dem['phi_peak_deg']:.1f}", f"{d_pk:+.1f}",
+                        "✓" if abs(d_pk) <= 3 else "✗"]
+    assert row[7] == "33.0*"
+    assert "FE material spheres: **no calibrated material** (no calibrate record" in md
+    # a newer error.txt: the last try failed, the old result.json is not shown as converged
+    (out / "fe" / "spheres_rn0.5_kinematic" / "error.txt").write_text("boom: the layer broke\n")
+    write_report(out)
+    md = (out / "report.md").read_text()
+    assert "**spheres_rn0.5_kinematic failed** (boom: the layer broke)" in md

@@ -113,7 +113,8 @@ def test_config_validation_messages():
     with pytest.raises(ValueError, match="servo_vmax_factor: 0 is out of range"):
         sb.make_config("quick", overrides={"servo_vmax_factor": 0.0})
     cfg = sb.make_config("quick", Rn=0.5, model="clumps")
-    assert cfg.grain_friction == 26.0 and cfg.mode == "periodic"
+    assert cfg.grain_friction == 26.0 and cfg.mode == "box" and cfg.lateral_walls == "held"
+    assert sb.make_config("quick_periodic", Rn=0.5).mode == "periodic"
     assert sb.make_config("quick", Rn=0.5).grain_friction == 18.0
     # I = v d50 sqrt(rho/sigma_n) / h_ref
     I = cfg.shear_velocity / (cfg.h_ref_d50 * cfg.d50) * cfg.d50 * math.sqrt(cfg.density / cfg.sigma_n)

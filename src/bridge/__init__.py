@@ -8,8 +8,11 @@ module on first use, so ``import bridge`` imports neither ``dem`` nor ``cosserat
 
 Modules: ``stats`` (the stats.json contract), ``laws`` (forms, fits, laws.json, fit table),
 ``reference`` (the paper's numbers), ``cases`` (case folders, the worker pool), ``cluster``
-(the cases on dask.distributed), ``fe`` (one FE case), ``pipeline`` (sweep -> fit -> FE -> report), ``report`` (figures and tables),
-``triax`` and ``calibrate`` (triaxial runs -> FE material).
+(the cases on dask.distributed), ``fe`` (one FE case), ``pipeline`` (triax -> calibrate ->
+sweep -> fit -> FE -> report: settings and driver) with one module per stage,
+``pipeline_material`` (triax, calibrate), ``pipeline_dem``, ``pipeline_fit``, ``pipeline_fe``
+and ``pipeline_stage`` (their shared ``StageLog``), ``report`` (figures and tables), ``triax``
+and ``calibrate`` (triaxial runs -> FE material).
 """
 from dembc_common.lazy import lazy_exports
 

@@ -39,6 +39,12 @@ MODES = ("triaxial", "plane_strain")
 DILATANCY = ("cap", "rowe")
 ELASTIC = ("secant", "tangent")
 PICKS = ("interpolate", "nearest")
+#: the choices of ``dembc calibrate`` when no option is given (its option defaults, checked
+#: equal by tests/test_bridge_calibrate.py), which the pipeline's calibrate stage uses too: plane-strain element test (the layer's condition, docs/calibration.md §5),
+#: Rowe dilatancy capped at the DEM's psi, E50/nu50 secants, the parameters interpolated to
+#: sigma_ref in ln sigma_c, and every run used within 1 deg of the DEM phi_max and phi_res
+DEFAULT_OPTIONS = {"mode": "plane_strain", "dilatancy": "cap", "elastic": "secant",
+                   "pick": "interpolate", "tol_deg": 1.0}
 #: largest mobilized friction of the DP cone in triaxial compression, asin(3/(2 sqrt 3 + 1)) [deg]
 PHI_TX_MAX_DEG = math.degrees(math.asin(3.0 / (2.0 * math.sqrt(3.0) + 1.0)))
 #: bounds of the fitted angles [deg] and strains
@@ -582,6 +588,25 @@ def calibrate_runs(runs, sigma_ref: float = 1e5, *, pick: str = "interpolate", t
 
 
 # ---------------------------------------------------------------------- report
+def calibration_summary(c: Calibration) -> dict:
+    """The calibration as plain numbers (the pipeline's ``calibrate_<model>.json``): how the
+    material was chosen, per run the DEM's and the element test's phi_max, phi_res, psi [deg]
+    and the DEM's E [Pa], nu, the fitted material's parameters and its simple-shear check."""
+    fits = [{"run": f.label, "sigma_c": f.sigma_c, "used": f.label in c.used,
+             "E": f.dem.E, "nu": f.dem.nu, "rms_deg": f.rms_deg,
+             **{k: {"dem": getattr(f.dem, k), "fe": getattr(f.fe, k)}
+                for k in ("phi_max_deg", "phi_res_deg", "psi_deg")}} for f in c.fits]
+    m = c.material
+    return {"choice": c.choice, "used": list(c.used), "weight": c.weight,
+            "sigma_ref": c.sigma_ref, "tol_deg": c.tol_deg,
+            "element": c.fits[0].mode, "dilatancy": c.fits[0].dilatancy,
+            "elastic": c.fits[0].elastic, "fits": fits,
+            "params": {"G": m.G, "nu": m.nu, "phi0_deg": m.phi0_deg, "phip_deg": m.phip_deg,
+                       "phir_deg": m.phir_deg, "gamma_p": m.gamma_p, "gamma_r": m.gamma_r,
+                       "psi_max_deg": m.psi_max_deg, "e0": m.e0, "d50": m.d50, "l": m.l},
+            "simple_shear": dict(c.simple_shear)}
+
+
 def format_fit(f: RunFit) -> str:
     """The table of one run: stats.json, the DEM history's measures, the element test."""
     d, e, m = f.dem, f.fe, f.material

@@ -14,6 +14,7 @@ import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 from dembc_common.files import read_json
 
@@ -21,7 +22,7 @@ __all__ = ["MODELS", "case_name", "case_folder", "cases", "seeded_cases", "parse
            "parse_dem_case", "parse_fe_name", "check_case_config", "recorded_threads",
            "case_threads", "with_threads", "with_seed", "last_u_x", "Case", "CaseResult",
            "numba_pool_at_least", "run_case", "Progress", "watch_parent", "run_cases",
-           "PROGRESS_EVERY"]
+           "PROGRESS_EVERY", "stage_prefix"]
 
 MODELS = ("clumps", "spheres")
 
@@ -159,7 +160,13 @@ _TAIL_BYTES = 4096
 # ------------------------------------------------------------------ one case
 @dataclass(frozen=True)
 class Case:
-    """One DEM shear test to run: model, R_n, folder, preset, parameter overrides, threads."""
+    """One case to run: model, R_n, folder, preset, parameter overrides, threads.
+
+    ``task``: the module-level function that runs it, called as ``task(model, rn, folder,
+    preset, overrides, threads) -> (folder, stats, error)`` in a worker (it travels by
+    name: a spawned process or a dask worker imports its module); None is
+    :func:`run_case`, a DEM shear test.  The pipeline's triaxial tests give
+    :func:`bridge.pipeline_material.run_triax_case` (``rn`` is then sigma_c [Pa])."""
 
     model: str
     rn: float
@@ -168,10 +175,12 @@ class Case:
     overrides: dict
     threads: int
     u_max: float = 0.0      #: the case's final u_x [m], for progress lines (0: not shown)
+    task: Callable | None = None        #: what runs the case (None: :func:`run_case`)
+    label: str = ""         #: its name in the progress lines (default: the folder's name)
 
     @property
     def name(self) -> str:
-        return os.path.basename(self.folder)
+        return self.label or os.path.basename(self.folder)
 
 
 @dataclass(frozen=True)
@@ -242,16 +251,29 @@ def watch_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
+def stage_prefix(stage: str) -> str:
+    """The start of a stage's log lines: "dem  ", "triax " (the stage name, then a space,
+    at least 5 characters)."""
+    return f"{stage:<4} "
+
+
 class Progress:
     """What each case of a run is doing (queued, running, done, failed) and the lines that
     say so: "running" only when a worker reports that the case really started, and after
     every finished case the summary ``done / running / queued / failed``.  Shared by the
-    local pool and the dask scheduler (:mod:`bridge.cluster`)."""
+    local pool and the dask scheduler (:mod:`bridge.cluster`); ``stage`` starts every line
+    (``dem``; the pipeline's triaxial tests: ``triax``)."""
 
-    def __init__(self, work: list[Case], log):
+    def __init__(self, work: list[Case], log, stage: str = "dem"):
         self.cases = {c.folder: c for c in work}
         self.state = {c.folder: "queued" for c in work}
         self.log = log
+        self.prefix = stage_prefix(stage)
+
+    def name(self, folder: str) -> str:
+        """The progress name of ``folder``'s case (its folder's name if it is not one)."""
+        c = self.cases.get(folder)
+        return c.name if c is not None else os.path.basename(folder)
 
     def count(self, state: str) -> int:
         return sum(1 for v in self.state.values() if v == state)
@@ -260,7 +282,7 @@ class Progress:
         """A worker started ``folder``'s case; "running" is logged the first time."""
         if self.state.get(folder) == "queued":
             self.state[folder] = "running"
-            self.log(f"dem  {os.path.basename(folder)}: running{where}")
+            self.log(f"{self.prefix}{self.name(folder)}: running{where}")
 
     def queued(self, folder: str) -> None:
         """The case waits for a worker again (resubmitted after a failed attempt)."""
@@ -271,19 +293,24 @@ class Progress:
         self.log(self.summary())
 
     def summary(self) -> str:
-        return (f"dem  {self.count('done')} done, {self.count('running')} running, "
+        return (f"{self.prefix}{self.count('done')} done, {self.count('running')} running, "
                 f"{self.count('queued')} queued, {self.count('failed')} failed "
                 f"(of {len(self.state)})")
 
     def running_line(self) -> str:
-        """u_x reached by each running case, then the summary (the periodic progress line)."""
+        """u_x reached by each running case, then the summary (the periodic progress line);
+        a case without u_x (no final u_x given, none in its history.csv) is only named."""
         parts = []
         for folder, c in self.cases.items():
             if self.state[folder] == "running":
                 u = last_u_x(Path(folder))
+                if u is None and not c.u_max:
+                    parts.append(c.name)
+                    continue
                 total = f"/{c.u_max * 1e3:.2f}" if c.u_max else ""
                 parts.append(f"{c.name} u_x = {'-' if u is None else f'{u * 1e3:.2f}'}{total} mm")
-        return "dem  " + "".join(p + "; " for p in parts) + self.summary()[5:]
+        return (self.prefix + "".join(p + "; " for p in parts)
+                + self.summary()[len(self.prefix):])
 
 
 _EVENTS = None   # in a worker: the queue of (kind, value) events read by the pool
@@ -302,8 +329,8 @@ def _pool_task(case: Case) -> CaseResult:
 
     _EVENTS.put(("start", case.folder))
     t0 = time.time()
-    folder, stats, err = run_case(case.model, case.rn, case.folder, case.preset,
-                                  case.overrides, case.threads)
+    folder, stats, err = (case.task or run_case)(case.model, case.rn, case.folder, case.preset,
+                                                 case.overrides, case.threads)
     return CaseResult(folder, stats, err, time.time() - t0)
 
 
@@ -314,19 +341,21 @@ INTERRUPT_GRACE_S = 3.0
 
 
 def run_cases(work: list[Case], jobs: int, *, on_done, log=print, runner=None,
-              progress_every: float = PROGRESS_EVERY) -> None:
+              progress_every: float = PROGRESS_EVERY, stage: str = "dem") -> None:
     """Run ``work`` in ``jobs`` spawned worker processes (each case with its own numba thread
     count), calling ``on_done(CaseResult)`` as each finishes, then logging the summary
     (done / running / queued / failed); "running" is logged when a case really starts (a
     worker says so; a case waiting for a worker is queued) and, every ``progress_every`` s,
     the u_x reached by each running case.
 
-    ``runner(model, rn, folder, preset, ov, threads) -> (folder, stats, error)`` runs the
-    cases in this process one after the other instead (tests).  On an exception (Ctrl-C)
-    queued cases are dropped and the workers get :data:`INTERRUPT_GRACE_S` to checkpoint."""
+    Each case runs its ``task`` (:class:`Case`; default :func:`run_case`).  ``runner(model,
+    rn, folder, preset, ov, threads) -> (folder, stats, error)`` runs the cases in this
+    process one after the other instead of their task (tests).  On an exception (Ctrl-C)
+    queued cases are dropped and the workers get :data:`INTERRUPT_GRACE_S` to checkpoint.
+    ``stage`` starts the log lines (:class:`Progress`)."""
     import time
 
-    progress = Progress(work, log)
+    progress = Progress(work, log, stage)
     if runner is not None:
         for c in work:
             progress.started(c.folder, f" ({c.preset} preset, {c.threads} thread(s))")
@@ -344,7 +373,7 @@ def run_cases(work: list[Case], jobs: int, *, on_done, log=print, runner=None,
     ctx = mp.get_context("spawn")
     events = ctx.SimpleQueue()
     jobs = min(jobs, len(work))
-    log(f"dem  {len(work)} case(s) to run, {jobs} at a time "
+    log(f"{progress.prefix}{len(work)} case(s) to run, {jobs} at a time "
         f"({', '.join(c.name for c in work)}); per-case logs in <case>/run.log")
     pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
                                   initargs=(os.getpid(), events, max(c.threads for c in work)))

@@ -9,7 +9,8 @@ existing dask cluster) are in docs/cluster.md.
 
 How a case runs on dask:
 
-* one task (:func:`case_task`) per case runs :func:`bridge.cases.run_case` on a worker:
+* one task (:func:`case_task`) per case runs the case's task on a worker (``Case.task``:
+  :func:`bridge.cases.run_case` by default; the pipeline's triaxial tests give theirs):
   the case writes its folder on the shared file system (the run folder is the contract,
   as with the pool) and the task returns the case's ``stats.json`` without its resolved
   configuration (about a kB), nothing else;
@@ -136,17 +137,19 @@ def local_cores(workers: int) -> int:
 
 # ------------------------------------------------------------------ the entry point
 def run_work(make_work, *, ov: dict, jobs: int = 1, scheduler=None, on_done, log=print,
-             runner=None, progress_every: float = PROGRESS_EVERY) -> None:
+             runner=None, progress_every: float = PROGRESS_EVERY, stage: str = "dem") -> None:
     """Build the cases with their thread count, ``make_work(threads) -> [Case]``, and run
     them: in the local pool (``jobs`` at a time; threads from ``ov`` or cores/jobs) or, with
-    ``scheduler`` (``--scheduler``), on dask.  ``on_done(CaseResult)`` as each finishes."""
+    ``scheduler`` (``--scheduler``), on dask.  ``on_done(CaseResult)`` as each finishes.
+    Each case runs its ``task`` (default :func:`bridge.cases.run_case`); ``stage`` starts
+    the progress lines."""
     if scheduler is None:
         run_cases(make_work(case_threads(ov, jobs)), jobs, on_done=on_done, log=log,
-                  runner=runner, progress_every=progress_every)
+                  runner=runner, progress_every=progress_every, stage=stage)
         return
     with open_scheduler(parse_scheduler(scheduler), ov, log) as (client, threads):
         run_on_client(client, make_work(threads), on_done=on_done, log=log,
-                      progress_every=progress_every)
+                      progress_every=progress_every, stage=stage)
 
 
 def map_on_scheduler(scheduler, func, items: list, *, log=print) -> list:
@@ -265,10 +268,11 @@ def _threads_from_workers(client, want: int | None, spec: SchedulerSpec, log) ->
 # ------------------------------------------------------------------ the client side
 def run_on_client(client, work: list[Case], *, on_done, log=print,
                   progress_every: float = PROGRESS_EVERY,
-                  max_attempts: int = MAX_ATTEMPTS) -> None:
+                  max_attempts: int = MAX_ATTEMPTS, stage: str = "dem") -> None:
     """Submit one task per case of ``work`` to ``client``'s scheduler and wait for them,
     calling ``on_done(CaseResult)`` once per case (its last attempt) and logging the
-    progress; see the module docstring for retries and resume.  Ctrl-C cancels the tasks."""
+    progress (lines starting with ``stage``); see the module docstring for retries and
+    resume.  Ctrl-C cancels the tasks."""
     if not work:
         return
     import uuid
@@ -276,7 +280,8 @@ def run_on_client(client, work: list[Case], *, on_done, log=print,
     distributed = _distributed()
     run_id = uuid.uuid4().hex[:8]
     topic = f"dembc-{run_id}"                      # the workers' start events of this run
-    progress = Progress(work, log)
+    progress = Progress(work, log, stage)
+    pre = progress.prefix
     attempts = {c.folder: 0 for c in work}
     futs = {}
 
@@ -284,11 +289,11 @@ def run_on_client(client, work: list[Case], *, on_done, log=print,
         attempts[c.folder] += 1
         remote = replace(c, folder=os.path.abspath(c.folder))     # workers have another cwd
         f = client.submit(case_task, remote, attempts[c.folder], topic, pure=False,
-                          key=f"dembc-{c.name}-{run_id}-{attempts[c.folder]}",
+                          key=f"dembc-{c.name.replace('/', '-')}-{run_id}-{attempts[c.folder]}",
                           resources={RESOURCE: c.threads})
         futs[f] = c
 
-    log(f"dem  {len(work)} case(s) submitted to {client.scheduler.address} "
+    log(f"{pre}{len(work)} case(s) submitted to {client.scheduler.address} "
         f"({', '.join(f'{c.name}: {c.threads} thread(s)' for c in work)}); "
         "per-case logs in <case>/run.log")
     for c in work:
@@ -307,7 +312,7 @@ def run_on_client(client, work: list[Case], *, on_done, log=print,
                 c = futs.pop(f)
                 res = _result(f, c)
                 if res.error and attempts[c.folder] < max_attempts:
-                    log(f"dem  {c.name}: attempt {attempts[c.folder]} failed "
+                    log(f"{pre}{c.name}: attempt {attempts[c.folder]} failed "
                         f"({res.error.splitlines()[0]}); submitted again")
                     progress.queued(c.folder)
                     submit(c)
@@ -322,11 +327,11 @@ def run_on_client(client, work: list[Case], *, on_done, log=print,
                 last = time.time()
                 log(progress.running_line())
     except BaseException:
-        _stop(client, distributed, list(futs), topic, log)
+        _stop(client, distributed, list(futs), topic, log, pre)
         raise
 
 
-def _stop(client, distributed, futs: list, topic: str, log) -> None:
+def _stop(client, distributed, futs: list, topic: str, log, pre: str = "dem  ") -> None:
     """Ctrl-C: the running cases of this run checkpoint and stop (KeyboardInterrupt raised in
     their worker threads, as Ctrl-C does to ``dembc shear``), the queued ones are cancelled."""
     try:
@@ -334,13 +339,13 @@ def _stop(client, distributed, futs: list, topic: str, log) -> None:
     except Exception:  # noqa: BLE001 - the scheduler may be gone; cancel what can be
         stopping = 0
     if stopping:
-        log(f"dem  interrupted: {stopping} running case(s) checkpoint and stop ...")
+        log(f"{pre}interrupted: {stopping} running case(s) checkpoint and stop ...")
         try:
             distributed.wait(futs, timeout=STOP_GRACE_S)
         except TimeoutError:
             pass
     client.cancel(futs, force=True)
-    log(f"dem  interrupted: {len(futs)} case(s) stopped or cancelled; rerun the same command "
+    log(f"{pre}interrupted: {len(futs)} case(s) stopped or cancelled; rerun the same command "
         "to run them (finished cases are skipped, unfinished ones resume from their "
         "checkpoint)")
 
@@ -363,8 +368,8 @@ class _Events:
             folder = self.folders.get(ev["folder"], ev["folder"])
             step = f", from the checkpoint at step {ev['from_step']}" if ev["from_step"] else ""
             if ev["key"] in self.keys:
-                self.log(f"dem  {os.path.basename(folder)}: its worker was lost; started again "
-                         f"on {ev['worker']}{step}")
+                self.log(f"{self.progress.prefix}{self.progress.name(folder)}: its worker was "
+                         f"lost; started again on {ev['worker']}{step}")
             self.keys.add(ev["key"])
             self.progress.started(folder, f" on {ev['worker']} (host {ev['host']}, pid "
                                           f"{ev['pid']}, attempt {ev['attempt']}){step}")
@@ -403,14 +408,15 @@ def _stop_cases(topic: str) -> int:
 
 
 def _run_stoppable(case: Case, topic: str) -> tuple:
-    """:func:`bridge.cases.run_case`, which :func:`_stop_cases` may interrupt."""
+    """The case's task (:func:`bridge.cases.run_case` unless ``case.task``), which
+    :func:`_stop_cases` may interrupt."""
     tid = threading.get_ident()
     with _RUNNING_LOCK:
         _RUNNING[tid] = topic
     try:
         try:
-            return run_case(case.model, case.rn, case.folder, case.preset, case.overrides,
-                            case.threads)
+            return (case.task or run_case)(case.model, case.rn, case.folder, case.preset,
+                                           case.overrides, case.threads)
         finally:
             with _RUNNING_LOCK:
                 _RUNNING.pop(tid, None)

@@ -23,7 +23,8 @@ from dataclasses import asdict, dataclass
 
 from dembc_common.validate import ConfigError
 
-__all__ = ["LayerCase", "run_layer_case", "load_material", "laws_values", "UnusableLawError",
+__all__ = ["LayerCase", "run_layer_case", "load_material", "material_source", "laws_values",
+           "UnusableLawError",
            "MODE_LAWS", "FRICTION_MODES", "FRICTION_LAW", "WALL_IMPERFECTION_GAMMA_P",
            "WALL_IMPERFECTION_D50", "PAPER_LAWS_SOURCE"]
 
@@ -134,6 +135,19 @@ def load_material(spec: str):
     return Material.from_toml(spec)
 
 
+def material_source(spec: str) -> dict:
+    """Which material a case used, for result.json's ``material_source``: ``{"name": "S0"}``
+    (the generic sand set, ``plastic``), ``{"name": "elastic"}``, or ``{"name": "file",
+    "path": absolute path, "sha256": of the file's bytes}``."""
+    if spec == "plastic":
+        return {"name": "S0", "path": None, "sha256": None}
+    if spec == "elastic":
+        return {"name": "elastic", "path": None, "sha256": None}
+    from dembc_common.files import sha256
+
+    return {"name": "file", "path": os.path.abspath(spec), "sha256": sha256(spec)}
+
+
 def laws_values(path, rn: float, bc: str | None = None, *, allow_unusable: bool = False,
                 note=None, friction: bool = True):
     """The laws at R_n as plain numbers: ``(evaluated {Rn, A, B, C, regime, phi_w_deg},
@@ -212,7 +226,8 @@ def run_layer_case(case: LayerCase, out, *, progress: bool = False, note=None):
     applied although not usable or without a verdict).  A law the wall mode applies that is
     not usable raises :class:`UnusableLawError` unless ``case.allow_unusable``.
     Returns ``(status, result, mode)``: status "converged" or "not_converged" (the last
-    converged state is written and ``result["status"]`` says so), mode the wall mode applied.  Invalid input raises ValueError /
+    converged state is written and ``result["status"]`` says so), mode the wall mode applied.
+    result.json's ``material_source`` names the material (:func:`material_source`).  Invalid input raises ValueError /
     FileNotFoundError before anything is written."""
     from cosserat.api import run_layer
     from cosserat.interface import resolve_wall
@@ -246,6 +261,7 @@ def run_layer_case(case: LayerCase, out, *, progress: bool = False, note=None):
     bar, callback = _progress(case, wall.mode) if progress else (None, None)
     extra = {"laws": {"source": source, "Rn_crit": rn_crit, "evaluated": ev, "in_range": in_range,
                       "allow_unusable": case.allow_unusable, "friction": friction},
+             "material_source": material_source(case.material),
              "imperfection": {"gamma0": cfg.gamma0, "gamma0_zone": list(cfg.gamma0_zone),
                               "height_d50": nimp}}
     try:

@@ -48,7 +48,7 @@ __all__ = ["TriaxError", "TriaxConfig", "TriaxRun", "parse_stats", "read_history
            "residual_friction", "dilation_rate", "sin_psi_from_rate", "dilatancy",
            "strain_at_half_peak", "elastic_constants", "stats_results", "SCHEMA",
            "SCHEMA_VERSION", "MEASURES_VERSION", "RES_FROM", "EPS_ELASTIC", "MODELS", "COLUMNS",
-           "MIN_ROWS"]
+           "MIN_ROWS", "run_folder_name"]
 
 COLUMNS = ("eps1", "eps_v", "sigma1", "sigma3")
 #: fewest history rows accepted (peak, residual window and the elastic range need points)
@@ -62,6 +62,12 @@ SIGMA3_MATCH = (0.5, 2.0)
 #: the scenario's record of a simulation whose results are not measured yet (written by
 #: dembc before the scenario measured its own runs, or when measuring failed)
 PARTIAL_FILE = STATS_FILE + ".partial"
+
+
+def run_folder_name(sigma_c: float) -> str:
+    """The run folder of one confining pressure ``sigma_c`` [Pa]: ``sc<sigma_c in kPa>k``
+    (``dembc triax`` and the pipeline's triax stage)."""
+    return f"sc{sigma_c / 1e3:g}k"
 
 
 class TriaxError(ValueError):

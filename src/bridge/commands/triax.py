@@ -34,8 +34,11 @@ FIGURE_DPI = 110
 
 
 def folder_for(root, sigma_c) -> str:
-    """The run folder of one confining pressure: ``sc<sigma_c in kPa>k``."""
-    return os.path.join(root, f"sc{sigma_c / 1e3:g}k")
+    """The run folder of one confining pressure: ``sc<sigma_c in kPa>k``
+    (:func:`bridge.triax.run_folder_name`)."""
+    from bridge.triax import run_folder_name
+
+    return os.path.join(root, run_folder_name(sigma_c))
 
 
 def run(args) -> int:

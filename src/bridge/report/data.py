@@ -12,6 +12,7 @@ status and an error, never an exception.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,7 +22,7 @@ from ..cases import MODELS, parse_dem_name, parse_fe_name
 from ..replicates import Aggregate, Summary, aggregate
 
 __all__ = ["MODELS", "FE_MODES", "FIG_DIR", "REPORT", "DATA", "DemCase", "FeCase", "LawsInfo",
-           "ReportData", "MM_PER_M", "PERCENT", "num", "collect"]
+           "MaterialInfo", "ReportData", "MM_PER_M", "PERCENT", "num", "collect"]
 
 #: the FE wall modes, in the report's order (fully rough first)
 FE_MODES = ("fixed", "kinematic", "static")
@@ -57,6 +58,15 @@ class DemCase:
             return None
         return num(self.stats.get("results", {}).get(key))
 
+    def residual_window(self):
+        """The run's residual window (lo, hi) [m] of u_x, from its resolved configuration in
+        stats.json; None for an older stats.json without it."""
+        try:
+            lo, hi = (self.stats or {})["config"]["resolved"]["residual"]
+            return float(lo), float(hi)
+        except (KeyError, TypeError, ValueError):
+            return None
+
 
 @dataclass
 class FeCase:
@@ -84,6 +94,21 @@ class LawsInfo:
 
 
 @dataclass
+class MaterialInfo:
+    """The FE material of one model: ``origin`` "calibrated" (the pipeline's calibration:
+    OUT/material_<model>.toml and its record OUT/calibrate_<model>.json), "S0" (the generic
+    set) or "file"; ``error``: why there is no calibrated material."""
+
+    model: str
+    origin: str
+    path: str | None = None
+    sha256: str | None = None
+    record: dict | None = None        #: calibrate_<model>.json
+    error: str | None = None
+    files: list = field(default_factory=list)
+
+
+@dataclass
 class ReportData:
     out: Path
     dem_root: Path
@@ -93,6 +118,7 @@ class ReportData:
     settings: dict | None
     files: list
     agg: Aggregate | None = None      #: the finished runs per (model, R_n) (bridge.replicates)
+    materials: dict = field(default_factory=dict)   #: model -> MaterialInfo
 
     @property
     def replicated(self) -> bool:
@@ -275,9 +301,9 @@ def _read_fe_case(d: Path, model: str, rn: float, mode: str) -> FeCase:
     from dem.io import read_profiles_csv
 
     c = FeCase(d.name, d, model, rn, mode, "missing")
-    rp = d / "result.json"
-    if not rp.is_file():
-        return _without_record(c)
+    rp, err = d / "result.json", d / "error.txt"
+    if not rp.is_file() or (err.is_file() and err.stat().st_mtime_ns >= rp.stat().st_mtime_ns):
+        return _without_record(c)       # an error.txt newer than result.json: the last try failed
     ok, c.result = _read_record(c, rp)
     if ok:
         c.status = c.result.get("status", "converged")
@@ -293,6 +319,54 @@ def _read_fe(root: Path) -> list[FeCase]:
     dirs = sorted(((p, d) for p, d in dirs if p), key=lambda t: (
         MODELS.index(t[0][0]), -t[0][1], FE_MODES.index(t[0][2])))
     return [_read_fe_case(d, *parsed) for parsed, d in dirs]
+
+
+def _material_origin(out: Path, model: str, settings, fe) -> str | None:
+    """"calibrated", "S0" or "file" from pipeline.json's fe_material; without it (an older
+    folder, a sweep folder) from the FE results' material_source; None when unknown."""
+    spec = (settings or {}).get("fe_material")
+    if spec in ("calibrated", "S0"):
+        return spec
+    if spec is not None:
+        return "file"
+    for f in fe:
+        src = (f.result or {}).get("material_source") if f.model == model else None
+        if isinstance(src, dict):
+            if src.get("name") != "file":
+                return str(src.get("name"))
+            same = src.get("path") == os.path.abspath(out / f"material_{model}.toml")
+            return "calibrated" if same else "file"
+    return None
+
+
+def _read_materials(out: Path, models, settings, fe) -> dict:
+    """Per model the FE material (:class:`MaterialInfo`), from pipeline.json, the calibrate
+    record and the material file; models whose material is unknown are left out."""
+    info = {}
+    for m in models:
+        origin = _material_origin(out, m, settings, fe)
+        if origin is None:
+            continue
+        files = []
+        rec = _read_json_or_none(out / f"calibrate_{m}.json", files)
+        mi = MaterialInfo(m, origin, record=rec if origin == "calibrated" else None, files=files)
+        if origin == "calibrated":
+            mat = out / f"material_{m}.toml"
+            mi.path = str(mat)
+            if mat.is_file():
+                files.append(mat)
+            if isinstance(rec, dict) and rec.get("status") == "calibrated" and mat.is_file():
+                mi.sha256 = rec.get("material_sha256")
+            else:
+                mi.error = ((rec or {}).get("error") if isinstance(rec, dict) else None) \
+                    or "no calibrate record (the triax and calibrate stages have not run)"
+        elif origin == "file":
+            spec = (settings or {}).get("fe_material")
+            src = next((f.result.get("material_source") for f in fe if f.model == m
+                        and isinstance((f.result or {}).get("material_source"), dict)), {})
+            mi.path, mi.sha256 = spec or src.get("path"), src.get("sha256")
+        info[m] = mi
+    return info
 
 
 def collect(out) -> ReportData:
@@ -313,6 +387,9 @@ def collect(out) -> ReportData:
         files += li.files
     for f in fe:
         files += f.files
+    materials = _read_materials(out, models, settings, fe)
+    for mi in materials.values():
+        files += mi.files
     fin = [c for c in dem if c.status == "finished"]
     agg = aggregate([dict(c.stats, path=c.name) for c in fin], check=False)
-    return ReportData(out, root, dem, fe, laws, settings, files, agg)
+    return ReportData(out, root, dem, fe, laws, settings, files, agg, materials)

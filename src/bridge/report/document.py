@@ -13,8 +13,10 @@ from .. import reference
 from .data import DATA, FIG_DIR, MODELS, REPORT, ReportData, collect
 from .figures import FIGURES
 from .tables import (md_table2, md_table3, md_table_c, md_table_coordination, md_table_fe,
-                     md_table_laws, md_table_times, table2, table3, table_c, table_coordination,
-                     table_fe, table_laws, table_times)
+                     md_table_fe_dem, md_table_laws, md_table_materials, md_table_times, table2,
+                     table3, table_c, table_coordination, table_fe, table_laws,
+                     table_materials, table_times)
+from .validation import TOLERANCES
 
 __all__ = ["render", "write_report", "up_to_date"]
 
@@ -39,7 +41,11 @@ def _settings_line(s: dict) -> str:
     return (f"* Pipeline settings (`pipeline.json`): preset **{s.get('preset')}**, models "
             f"{', '.join(s.get('models', []))}, R_n {_rn_list(s.get('rn', []))}, "
             + (f"seeds {', '.join(map(str, s['seeds']))}, " if s.get("seeds") else "")
-            + f"FE wall mode for R_n < R_crit: {s.get('fe_bc')}, FE material: {s.get('material')}"
+            + f"FE wall mode for R_n < R_crit: {s.get('fe_bc')}, FE material: "
+            + f"{s.get('fe_material', s.get('material'))}"
+            + (f" (triax preset {s['triax'].get('preset')}, σ_c "
+               + ", ".join(f"{v / 1e3:g}" for v in s["triax"].get("sigma_c", [])) + " kPa)"
+               if isinstance(s.get("triax"), dict) else "")
             + (f", DEM overrides {s.get('dem_overrides')}" if s.get("dem_overrides") else ""))
 
 
@@ -98,6 +104,19 @@ def _laws_fe_lines(data: ReportData) -> list[str]:
             L.append(f"* Laws {m}: **the paper's eqs 7–9 are used** ({li.error}).")
         if li.excluded:
             L.append(f"  Left out of the {m} fit (stats.json contract): " + "; ".join(li.excluded))
+    for m, mi in data.materials.items():
+        if mi.origin == "calibrated" and mi.error is None:
+            L.append(f"* FE material {m}: calibrated from the pipeline's triaxial tests, "
+                     f"`{_rel(data, Path(mi.path))}` (SHA-256 {mi.sha256}; "
+                     f"`calibrate_{m}.txt`).")
+        elif mi.origin == "calibrated":
+            L.append(f"* FE material {m}: **no calibrated material** ({mi.error}); its FE "
+                     "cases fail (the generic set S0 is not put in its place).")
+        elif mi.origin == "S0":
+            L.append(f"* FE material {m}: the generic sand set S0 (`--fe-material S0`), not "
+                     "calibrated to this DEM sand.")
+        else:
+            L.append(f"* FE material {m}: the file `{mi.path}` (SHA-256 {mi.sha256}).")
     if data.fe:
         bad = [f for f in data.fe if f.status not in ("converged",)]
         L.append(f"* FE layers: {len(data.fe)} case(s) under `fe/`"
@@ -131,6 +150,13 @@ def _fig(key: str, alt: str):
     return block
 
 
+def _fe_dem_figures(figs, tables):
+    """The FE-vs-DEM figure of every model that has one."""
+    found = [f"![{m}: FE against DEM at each R_n]({figs[f'fe_dem_{m}']})" for m in MODELS
+             if f"fe_dem_{m}" in figs]
+    return "\n\n".join(found) if found else "_No FE layers with a DEM run to draw._"
+
+
 def _table(key: str, md, empty: str = "_No finished DEM runs._"):
     """A table block: ``md(rows)``, or ``empty`` without rows."""
     def block(figs, tables):
@@ -160,11 +186,24 @@ _SECTIONS = (
       "`dembc laws laws_<model>.json --rn R`)."]),
     ("6. DEM against the FE layer (cf. Fig. 14)",
      [_fig("profiles", "DEM and FE profiles of u_x and omega"),
-      _fig("fe_phi", "DEM and FE phi_w"),
-      "The FE layer (height H, sheared to U; the pipeline takes both from the DEM preset) "
-      "against the DEM run at the same R_n; φ(end) is the FE value at U, compared with the "
-      "DEM residual φ_res; Δ = FE − DEM:",
-      _table("fe", md_table_fe, "_No FE layers found._")]),
+      "Per model, one column per R_n: φ_w against u_x (the DEM's history.csv, the FE's "
+      "result.json; the DEM's residual window shaded), and u_x/u_box and ω across the height "
+      "(the DEM's residual-window means, profiles.csv; the FE profile saved at the U closest "
+      "to the DEM's u_x):",
+      _fe_dem_figures,
+      "The FE layers (height H, sheared to U: both from the DEM preset), what each applied "
+      "and the material:",
+      _table("fe", md_table_fe, "_No FE layers found._"),
+      "FE against the DEM run at the same R_n (Δ = FE − DEM). FE φ_res: the FE's φ_w "
+      "averaged over the DEM's residual window of u_x (* its value at U where the DEM gives "
+      "no window); slip u_w and rotation ω_w at the wall: the DEM's residual means, the FE's "
+      f"at the DEM's u_x. Checks (✓ within, ✗ outside, · not judged): {TOLERANCES}; "
+      "`python benchmarks/fe_vs_dem.py OUT` prints this table and exits 1 outside them.",
+      _table("fe", md_table_fe_dem, "_No FE layers found._"),
+      "The FE material of each model (from the pipeline's DEM triaxial tests, "
+      "`calibrate_<model>.json`; element test = the calibrated material's plane-strain "
+      "element test, docs/calibration.md):",
+      _table("materials", md_table_materials, "_No FE material recorded._")]),
     ("7. Coordination number (cf. Fig. 20, section 4.2.3)",
      [_fig("coordination", "coordination number against u_x"),
       _table("coordination", md_table_coordination)]),
@@ -241,7 +280,7 @@ def write_report(out) -> Path:
     have_mpl = _have_matplotlib()
     figs = _draw_figures(data, folder, have_mpl)
     tables = {"table2": table2(data), "table3": table3(data), "C": table_c(data),
-              "laws": table_laws(data), "fe": table_fe(data),
+              "laws": table_laws(data), "fe": table_fe(data), "materials": table_materials(data),
               "coordination": table_coordination(data), "times": table_times(data)}
     blob = {"schema": _SCHEMA, "schema_version": _SCHEMA_VERSION, "figures": figs,
             "tables": tables, "inputs": _inputs(data), "paper": reference.CITATION}

@@ -11,6 +11,7 @@ bars of ± one standard error s.e. = sd/sqrt(n) (none where a single run is ther
 from __future__ import annotations
 
 import math
+from functools import partial
 from pathlib import Path
 
 from dembc_common.files import atomic_output
@@ -18,7 +19,7 @@ from dembc_common.files import atomic_output
 from .. import reference
 from .data import FE_MODES, FIG_DIR, MM_PER_M, MODELS, PERCENT, num
 
-__all__ = ["fig_history", "fig_friction", "fig_ts_b_a", "fig_c", "fig_profiles", "fig_fe_phi",
+__all__ = ["fig_history", "fig_friction", "fig_ts_b_a", "fig_c", "fig_profiles", "fig_fe_dem",
            "fig_coordination", "profile_rns", "FIGURES"]
 
 #: PNG resolution: 10 in wide figures come out ~1100 px, readable in a Markdown viewer
@@ -28,6 +29,12 @@ _MARK = {"clumps": "o", "spheres": "s"}
 _MODEL_COLOUR = {"clumps": "tab:blue", "spheres": "tab:red"}
 #: line style of each FE wall mode in the profile figure (any other mode: dash-dot)
 _MODE_STYLE = dict(zip(FE_MODES, ("-", "--", ":")))
+#: colour of each FE wall mode in the FE-vs-DEM figures (the DEM is black)
+_MODE_COLOUR = dict(zip(FE_MODES, ("tab:green", "tab:orange", "tab:purple")))
+_DEM_COLOUR = "k"
+#: the FE-vs-DEM figure: width per R_n column, height [in]; the residual window's shade
+_FE_DEM_COLUMN_W, _FE_DEM_H, _FE_DEM_MIN_W = 3.4, 10.0, 6.0
+_WINDOW_ALPHA = 0.12
 #: the part of viridis used for R_n: its bright yellow end is unreadable on white
 _VIRIDIS_SPAN = 0.9
 #: light grid, small legends (font size in pt) for crowded panels
@@ -388,28 +395,69 @@ def fig_profiles(data, folder) -> str | None:
                    "state, DEM against FE (cf. Fig. 14)")
 
 
-def fig_fe_phi(data, folder) -> str | None:
-    """phi_w against u_x: DEM (solid) and the FE layer (dashed) per R_n."""
-    models = [m for m in MODELS if any(f.result for f in data.fe_cases(m))]
-    if not models:
+def _phi_panel(ax, data, model, rn):
+    """phi_w against u_x at one R_n: every DEM run (history.csv), each FE mode (result.json),
+    the DEM's residual window shaded."""
+    runs = [c for c in data.finished(model) if c.rn == rn and c.history is not None]
+    for k, c in enumerate(runs):
+        ax.plot(MM_PER_M * c.history["u_x"], c.history["phi_w_deg"], color=_DEM_COLOUR, lw=0.8,
+                alpha=0.8, label="DEM" if k == 0 else None)
+    win = runs[0].residual_window() if runs else None
+    if win:
+        ax.axvspan(MM_PER_M * win[0], MM_PER_M * win[1], color="grey", alpha=_WINDOW_ALPHA,
+                   label="DEM residual window")
+    for f in data.fe_cases(model, rn):
+        h = (f.result or {}).get("history") or {}
+        if h.get("U") and h.get("phi_w_deg"):
+            ax.plot([MM_PER_M * u for u in h["U"]],
+                    [float("nan") if v is None else v for v in h["phi_w_deg"]],
+                    ls=_MODE_STYLE.get(f.mode, "-."), color=_MODE_COLOUR.get(f.mode, "tab:grey"),
+                    lw=1.5, label=f"FE {f.mode}")
+    _finish_u_panel(ax, "φ_w [°]", f"{model}, R_n = {rn:g}")
+
+
+def _height_panels(ax_u, ax_w, data, model, rn):
+    """u_x/u_box and omega across the height at one R_n: the DEM's residual-window means
+    (profiles.csv) and each FE mode's saved profile at the U closest to the DEM's u_x."""
+    c = data.case(model, rn)
+    U_dem = None
+    if c is not None and c.profiles is not None:
+        U_dem = c.r("u_x")
+        h = c.profiles["h_d50"]
+        if U_dem:
+            ax_u.plot(c.profiles["u_x"] / U_dem, h, marker="o", ms=3, lw=0.8, color=_DEM_COLOUR,
+                      label="DEM")
+        ax_w.plot(c.profiles["omega"], h, marker="o", ms=3, lw=0.8, color=_DEM_COLOUR,
+                  label="DEM")
+    for f in data.fe_cases(model, rn):
+        blk, U = _fe_block(f, U_dem)
+        if blk is None or not U:
+            continue
+        style = dict(ls=_MODE_STYLE.get(f.mode, "-."), color=_MODE_COLOUR.get(f.mode, "tab:grey"),
+                     lw=1.5, label=f"FE {f.mode} (U = {MM_PER_M * U:.2f} mm)")
+        ax_u.plot(blk["u_x"] / U, blk["h_d50"], **style)
+        ax_w.plot(blk["omega"], blk["h_d50"], **style)
+    for ax, xlabel in ((ax_u, "u_x / u_box"), (ax_w, "ω [rad] (clockwise +)")):
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("h / d50")
+        ax.grid(alpha=_GRID_ALPHA)
+        ax.legend(fontsize=_SMALL_FONT)
+
+
+def fig_fe_dem(data, folder, model: str) -> str | None:
+    """FE against DEM for ``model``, one column per R_n with an FE layer (rough to smooth):
+    phi_w against u_x (DEM history.csv, FE result.json), u_x/u_box and omega across the height
+    (DEM profiles.csv, residual-window means; the FE profile at the DEM's u_x)."""
+    rns = sorted({f.rn for f in data.fe_cases(model)}, reverse=True)
+    if not rns:
         return None
-    fig, panels, col = _model_panels(data, models)
-    seen = set()
-    for ax, m in panels:
-        for f in _rough_first(data.fe_cases(m)):
-            h = (f.result or {}).get("history") or {}
-            if h.get("U") and h.get("phi_w_deg"):
-                U = [MM_PER_M * u for u in h["U"]]
-                phi = [float("nan") if v is None else v for v in h["phi_w_deg"]]
-                ax.plot(U, phi, ls="--" if f.mode != "static" else ":", color=col[f.rn],
-                        label=f"FE {f.mode} R_n = {f.rn:g}")
-        for c in _rough_first(data.finished(m)):
-            if c.history is not None and data.fe_cases(m, c.rn):
-                ax.plot(MM_PER_M * c.history["u_x"], c.history["phi_w_deg"], color=col[c.rn],
-                        lw=0.8, alpha=0.8, label=_once(seen, (m, c.rn), f"DEM R_n = {c.rn:g}"))
-        _finish_u_panel(ax, "φ_w [°]", m, ncol=2)
-    return _finish(fig, folder, "fig_fe_phi_w.png", "Wall friction: DEM (solid) against the "
-                   "Cosserat layer with the laws (dashed)")
+    fig, axs = _subplots(3, len(rns), squeeze=False, figsize=(
+        max(_FE_DEM_MIN_W, _FE_DEM_COLUMN_W * len(rns)), _FE_DEM_H))
+    for j, rn in enumerate(rns):
+        _phi_panel(axs[0, j], data, model, rn)
+        _height_panels(axs[1, j], axs[2, j], data, model, rn)
+    return _finish(fig, folder, f"fig_fe_dem_{model}.png", f"{model}: FE layer against the DEM "
+                   "at each R_n (φ_w against u_x; u_x and ω across the height, residual state)")
 
 
 def fig_coordination(data, folder) -> str | None:
@@ -434,5 +482,6 @@ def fig_coordination(data, folder) -> str | None:
 
 #: (report.json key, figure function), in the report's order
 FIGURES = (("history", fig_history), ("friction", fig_friction), ("ts_B_A", fig_ts_b_a),
-           ("C", fig_c), ("profiles", fig_profiles), ("fe_phi", fig_fe_phi),
+           ("C", fig_c), ("profiles", fig_profiles),
+           *((f"fe_dem_{m}", partial(fig_fe_dem, model=m)) for m in MODELS),
            ("coordination", fig_coordination))

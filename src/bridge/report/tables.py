@@ -16,10 +16,12 @@ import math
 
 from .. import reference
 from .data import MM_PER_M, PERCENT, ReportData, num
+from .validation import judge
 
-__all__ = ["table2", "table3", "table_c", "table_laws", "table_fe", "table_coordination",
-           "table_times", "fmt", "md_table2", "md_table3", "md_table_c", "md_table_laws",
-           "md_table_fe", "md_table_coordination", "md_table_times"]
+__all__ = ["table2", "table3", "table_c", "table_laws", "table_fe", "table_materials",
+           "table_coordination", "table_times", "fmt", "md_table2", "md_table3", "md_table_c",
+           "md_table_laws", "md_table_fe", "md_table_fe_dem", "md_table_materials",
+           "md_table_coordination", "md_table_times", "fe_window_mean", "fe_at"]
 
 #: wall times are in s, their total is shown in min
 S_PER_MIN = 60
@@ -32,9 +34,9 @@ _TABLE2_COLUMNS = (("phi_peak_deg", "φ_peak ours [°]", "{:.1f}", "{:+.1f}", No
 _TABLE3_COLUMNS = (("A", "A ours", "{:.3g}", "{:+.3g}", None),
                    ("B", "B ours", "{:.3g}", "{:+.3g}", None),
                    ("t_s_d50", "t_s ours [d50]", "{:.1f}", "{:+.1f}", None))
-#: FE layer against DEM: (row key, result.json key, stats.json key)
+#: FE layer against DEM, the values read as they are: (row key, result.json key, stats.json
+#: key); phi_res, the wall slip and rotation are computed (:func:`table_fe`)
 _FE_DEM_KEYS = (("phi_peak_deg", "phi_w_peak_deg", "phi_peak_deg"),
-                ("phi_res_deg", "phi_w_res_deg", "phi_res_deg"),
                 ("eps_v_res", "eps_v_res", "eps_v_res"),
                 ("t_s_d50", "t_s_d50", "t_s_d50"))
 _EQ = {"A": "eq 7", "B": "eq 8", "C": "eq 9"}
@@ -145,26 +147,120 @@ def table_laws(data: ReportData) -> list[dict]:
     return rows
 
 
+def fe_window_mean(U, y, lo: float, hi: float):
+    """The mean of ``y(U)`` over ``lo <= U <= hi`` (trapezoids over the points inside; the
+    FE's phi_w over the DEM's residual window), or None with fewer than two points there."""
+    pts = [(u, v) for u, v in zip(U or [], y or []) if u is not None and v is not None
+           and lo <= u <= hi]
+    if len(pts) < 2 or pts[-1][0] <= pts[0][0]:
+        return None
+    area = sum(0.5 * (v0 + v1) * (u1 - u0) for (u0, v0), (u1, v1) in zip(pts, pts[1:]))
+    return area / (pts[-1][0] - pts[0][0])
+
+
+def fe_at(U, y, u):
+    """``y`` linearly interpolated at ``u`` over the FE history ``U`` (ascending; held at the
+    ends), or None."""
+    pts = [(a, b) for a, b in zip(U or [], y or []) if a is not None and b is not None]
+    if not pts or u is None:
+        return None
+    if u <= pts[0][0]:
+        return float(pts[0][1])
+    for (u0, v0), (u1, v1) in zip(pts, pts[1:]):
+        if u0 <= u <= u1:
+            return float(v0 + (v1 - v0) * (u - u0) / (u1 - u0)) if u1 > u0 else float(v1)
+    return float(pts[-1][1])
+
+
+def _dem_zone(data: ReportData, m, rn):
+    """The DEM runs' ``zone_state`` at (m, rn) (attached, detached, sliding, none; an older
+    stats.json: from ``zone_attached``), "mixed" when the replicates differ, None unknown."""
+    states = set()
+    for c in data.finished(m):
+        if c.rn != rn:
+            continue
+        res = (c.stats or {}).get("results", {})
+        st = res.get("zone_state")
+        if st is None and isinstance(res.get("zone_attached"), bool):
+            st = "attached" if res["zone_attached"] else "detached"
+        states.add(st)
+    if not states or None in states:
+        return None
+    return states.pop() if len(states) == 1 else "mixed"
+
+
 def table_fe(data: ReportData) -> list[dict]:
-    """FE layer against the DEM run at the same R_n (residual = the FE's final state);
-    ``diff`` = FE - DEM."""
+    """FE layer against the DEM run at the same R_n (the mean over replicates); ``diff`` =
+    FE - DEM.  phi_res: the FE's phi_w averaged over the DEM's residual window of u_x (the
+    part of it the FE history reaches; ``fe_from`` "window"), or its value at the last U
+    (``fe_from`` "end": no window in the DEM's stats.json, or fewer than two FE points in
+    it).  Wall slip ``u_w`` [m] and
+    rotation ``omega_w`` [rad, clockwise +]: the DEM's residual means (``slip_u``,
+    ``omega``) and the FE's at the DEM's u_x.  t_s [d50] with the DEM's lower bound
+    (``t_s_min_d50``) and zone state (attached, detached, sliding, none).  ``check``: the verdict of issue 18's
+    tolerances (:func:`bridge.report.validation.judge`)."""
     rows = []
     for f in data.fe:
         c = data.case(f.model, f.rn)
         r = f.result or {}
+        h = r.get("history") or {}
         li = data.laws.get(f.model)
         params = r.get("parameters") or {}
+        fric = (r.get("laws") or {}).get("friction") or {}
         row = {"model": f.model, "Rn": f.rn, "mode": f.mode, "status": f.status,
                "error": f.error, "laws": (r.get("laws") or {}).get("source"),
                "A": num(r.get("A")), "B": num(r.get("B")), "C": num(r.get("C")),
-               "U_max": num(params.get("U_max")), "H": num(params.get("H"))}
+               "phi_w_limit_deg": num(fric.get("phi_w_deg")),
+               "material": r.get("material_source"),
+               "U_max": num(params.get("U_max")), "H": num(params.get("H")),
+               "has_dem": c is not None}
         for key, fek, demk in _FE_DEM_KEYS:
             fe_v = num(r.get(fek))
             dem_v = _mean(data, f.model, f.rn, demk) if c else None
             row[key] = {"fe": fe_v, "dem": dem_v, "diff": _diff(fe_v, dem_v),
                         **_spread(data, f.model, f.rn, demk)}
+        # phi_res over the DEM's residual window
+        win = c.residual_window() if c else None
+        end = num(r.get("phi_w_res_deg"))
+        mean = fe_window_mean(h.get("U"), h.get("phi_w_deg"), *win) if win else None
+        fe_res = mean if mean is not None else end
+        dem_res = _mean(data, f.model, f.rn, "phi_res_deg") if c else None
+        row["phi_res_deg"] = {"fe": fe_res, "dem": dem_res, "diff": _diff(fe_res, dem_res),
+                              "fe_from": "window" if mean is not None else "end",
+                              "fe_end": end, "window": list(win) if win else None,
+                              **_spread(data, f.model, f.rn, "phi_res_deg")}
+        # the DEM t_s: a lower bound where the zone reaches the top, undefined if detached
+        if c:
+            row["t_s_d50"]["dem_lower_bound"] = (_mean(data, f.model, f.rn, "t_s_min_d50")
+                                                 if row["t_s_d50"]["dem"] is None else None)
+            row["t_s_d50"]["dem_zone"] = _dem_zone(data, f.model, f.rn)
+        # the wall slip and rotation at the DEM's u_x
+        u_x = _mean(data, f.model, f.rn, "u_x") if c else None
+        imp = r.get("implied") or {}
+        for key, hk, demk in (("u_w", "u_w", "slip_u"), ("omega_w", "omega_w", "omega")):
+            fe_v = fe_at(h.get("U"), h.get(hk), u_x) if u_x is not None else None
+            if fe_v is None:
+                fe_v = num(imp.get(hk))
+            dem_v = _mean(data, f.model, f.rn, demk) if c else None
+            row[key] = {"fe": fe_v, "dem": dem_v, "diff": _diff(fe_v, dem_v)}
+        row["u_x"] = u_x
         row["laws_fallback"] = bool(li is not None and li.source == "paper")
+        row["check"] = judge(row)
         rows.append(row)
+    return rows
+
+
+def table_materials(data: ReportData) -> list[dict]:
+    """The FE material of each model: where it came from (the pipeline's calibration,
+    ``calibrate_<model>.json``; S0; a file) and, when calibrated, per triax run the DEM's and
+    the element test's phi_max, phi_res [deg]."""
+    rows = []
+    for m, mi in data.materials.items():
+        rec = mi.record or {}
+        rows.append({"model": m, "origin": mi.origin, "path": mi.path, "sha256": mi.sha256,
+                     "status": rec.get("status"), "error": mi.error,
+                     "choice": rec.get("choice"), "params": rec.get("params"),
+                     "fits": rec.get("fits") or [], "sigma_ref": rec.get("sigma_ref")})
     return rows
 
 
@@ -318,10 +414,25 @@ def _fe_dem(cell: dict, spec: str, diff_spec: str, factor=None) -> list[str]:
             fmt(scale(cell["diff"]), diff_spec)]
 
 
+def _material_cell(mat) -> str:
+    """result.json's material_source: "S0", or the file's name and the start of its hash."""
+    if not isinstance(mat, dict):
+        return "–"
+    if mat.get("name") != "file":
+        return str(mat.get("name"))
+    name = str(mat.get("path") or "?").replace("\\", "/").rsplit("/", 1)[-1]
+    return f"`{name}` ({str(mat.get('sha256') or '')[:_SHA_SHOWN]})"
+
+
+#: hex digits of a SHA-256 shown in the tables (the whole hash is in report.json)
+_SHA_SHOWN = 12
+
+
 def md_table_fe(rows) -> str:
-    head = ["model", "R_n", "mode", "A, B, C applied", "H [mm]", "U [mm]", "φ_peak FE [°]", "DEM",
-            "Δ", "φ(end) FE [°]", "DEM φ_res", "Δ", "ε_v FE [%]", "DEM", "t_s FE [d50]", "DEM",
-            "status"]
+    """The FE cases: what each applied (A, B, C, the wall friction limit, the material), its
+    layer and status."""
+    head = ["model", "R_n", "mode", "A, B, C applied", "φ_w limit [°]", "material", "H [mm]",
+            "U [mm]", "status"]
     out = []
     for r in rows:
         abc = ("u = v = ω = 0" if r["mode"] == "fixed" else
@@ -330,12 +441,72 @@ def md_table_fe(rows) -> str:
             abc += " (eqs 7–9)"
         status = r["status"] + (f" ({r['error']})" if r["error"] else "")
         out.append([r["model"], f"{r['Rn']:g}", r["mode"], abc,
+                    fmt(r.get("phi_w_limit_deg"), "{:.1f}"), _material_cell(r.get("material")),
                     fmt(_scaled(r["H"], MM_PER_M), "{:g}"),
-                    fmt(_scaled(r["U_max"], MM_PER_M), "{:g}"),
-                    *_fe_dem(r["phi_peak_deg"], "{:.1f}", "{:+.1f}"),
-                    *_fe_dem(r["phi_res_deg"], "{:.1f}", "{:+.1f}"),
-                    *_fe_dem(r["eps_v_res"], "{:.2f}", "{:+.2f}", PERCENT)[:2],
-                    *_fe_dem(r["t_s_d50"], "{:.1f}", "{:+.1f}")[:2], status])
+                    fmt(_scaled(r["U_max"], MM_PER_M), "{:g}"), status])
+    return _md_table(head, out)
+
+
+def _ok(check: dict) -> str:
+    return {True: "✓", False: "✗", None: "·"}[check["ok"]]
+
+
+def _t_s_dem(cell: dict) -> str:
+    if cell["dem"] is not None:
+        return _with_se(cell, "dem", "{:.1f}")
+    if cell.get("dem_lower_bound") is not None:
+        return f"≥ {fmt(cell['dem_lower_bound'], '{:.1f}')}"
+    return cell.get("dem_zone") if cell.get("dem_zone") not in (None, "attached") else "–"
+
+
+def md_table_fe_dem(rows) -> str:
+    """FE against DEM per model, R_n and wall mode: phi_peak, phi_res (the FE's over the DEM's
+    residual window; * its value at U where there is none), t_s, the wall slip and rotation,
+    each check (✓ within, ✗ outside the tolerance, · not judged) and the verdict."""
+    head = ["model", "R_n", "mode", "φ_peak FE [°]", "DEM", "Δ", "", "φ_res FE [°]", "DEM", "Δ",
+            "", "t_s FE [d50]", "DEM", "", "slip u_w FE [mm]", "DEM", "ω_w FE [rad]", "DEM",
+            "verdict"]
+    out = []
+    for r in rows:
+        ck, res = r["check"], r["phi_res_deg"]
+        fe_res = fmt(res["fe"], "{:.1f}") + ("*" if res.get("fe_from") == "end" else "")
+        verdict = "pass" if ck["ok"] else "**FAIL**: " + ", ".join(ck["failed"])
+        out.append([r["model"], f"{r['Rn']:g}", r["mode"],
+                    *_fe_dem(r["phi_peak_deg"], "{:.1f}", "{:+.1f}"), _ok(ck["phi_peak"]),
+                    fe_res, _with_se(res, "dem", "{:.1f}"), fmt(res["diff"], "{:+.1f}"),
+                    _ok(ck["phi_res"]),
+                    fmt(r["t_s_d50"]["fe"], "{:.1f}"), _t_s_dem(r["t_s_d50"]), _ok(ck["t_s"]),
+                    fmt(_scaled(r["u_w"]["fe"], MM_PER_M), "{:.3f}"),
+                    fmt(_scaled(r["u_w"]["dem"], MM_PER_M), "{:.3f}"),
+                    fmt(r["omega_w"]["fe"], "{:.3g}"), fmt(r["omega_w"]["dem"], "{:.3g}"),
+                    verdict])
+    return _md_table(head, out)
+
+
+def md_table_materials(rows) -> str:
+    """Per model: the FE material and, when calibrated, per triax run the DEM's and the
+    element test's phi_max and phi_res."""
+    head = ["model", "FE material", "triax run", "σ_c [kPa]", "φ_max DEM [°]", "element",
+            "φ_res DEM [°]", "element", "used"]
+    out = []
+    for r in rows:
+        if r["origin"] == "calibrated" and r["status"] == "calibrated":
+            what = (f"calibrated: `{r['path'].rsplit('/', 1)[-1]}` "
+                    f"({(r['sha256'] or '')[:_SHA_SHOWN]})")
+        elif r["origin"] == "calibrated":
+            what = f"**not calibrated** ({r['error']})"
+        elif r["origin"] == "file":
+            what = f"file `{r['path']}` ({(r['sha256'] or '')[:_SHA_SHOWN]})"
+        else:
+            what = str(r["origin"])
+        fits = r["fits"] or [None]
+        for i, f in enumerate(fits):
+            cells = ["–"] * 7 if f is None else [
+                f["run"], fmt(_scaled(f["sigma_c"], 1e-3), "{:g}"),
+                fmt(f["phi_max_deg"]["dem"], "{:.2f}"), fmt(f["phi_max_deg"]["fe"], "{:.2f}"),
+                fmt(f["phi_res_deg"]["dem"], "{:.2f}"), fmt(f["phi_res_deg"]["fe"], "{:.2f}"),
+                "yes" if f["used"] else "no"]
+            out.append([r["model"] if i == 0 else "", what if i == 0 else "", *cells])
     return _md_table(head, out)
 
 
