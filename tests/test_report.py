@@ -186,7 +186,10 @@ def test_table2_and_3_values_are_the_run_folders_and_bridge_reference(tmp_path):
     assert cells[2] == f"{res['phi_peak_deg']:.1f}" and cells[3] == "44.0"
     assert cells[4] == f"{res['phi_peak_deg'] - 44.0:+.1f}"
     assert cells[5] == f"{res['phi_res_deg']:.1f}" and cells[6] == "32.0"
-    assert cells[8] == f"{100 * res['eps_v_res']:.2f}" and cells[9] == "3.00"
+    # the bottom-wall friction (cells 8-13) is compared with Table 2's phi_w as well; these
+    # synthetic stats have none: "–"
+    assert cells[8] == cells[11] == "–" and cells[9] == "44.0" and cells[12] == "32.0"
+    assert cells[14] == f"{100 * res['eps_v_res']:.2f}" and cells[15] == "3.00"
     assert sph[2.0][2] == "–" and sph[2.0][3] == "49.0"               # not run, paper shown
 
 

@@ -89,9 +89,17 @@ def points(quantity: str, model: str = "clumps") -> list[tuple[float, float]]:
     return [(rn, v) for rn, v in zip(RN, table[quantity][model]) if v is not None]
 
 
+#: our measures compared with a reported value of another name: the bottom-wall friction
+#: with Table 2's phi_w (in a short box atan(T/N_top) exceeds it through N_bottom/N_top;
+#: benchmarks/RESULTS.md, box-size study), the rise over the paper's 20 mm with its eps_v
+COMPARED_WITH = {"phi_bottom_peak_deg": "phi_peak_deg", "phi_bottom_res_deg": "phi_res_deg",
+                 "eps_v_paper_res": "eps_v_res"}
+
+
 def value(quantity: str, Rn: float, model: str = "clumps") -> float | None:
-    """The reported value of ``quantity`` at ``Rn`` (one of :data:`RN`), or None."""
-    for rn, v in points(quantity, model):
+    """The reported value of ``quantity`` at ``Rn`` (one of :data:`RN`), or None
+    (:data:`COMPARED_WITH` names the reported quantity of our derived measures)."""
+    for rn, v in points(COMPARED_WITH.get(quantity, quantity), model):
         if rn == Rn:
             return v
     return None

@@ -30,7 +30,10 @@ S_PER_MIN = 60
 #: (key, column head, format, difference format, display factor)
 _TABLE2_COLUMNS = (("phi_peak_deg", "φ_peak ours [°]", "{:.1f}", "{:+.1f}", None),
                    ("phi_res_deg", "φ_res ours [°]", "{:.1f}", "{:+.1f}", None),
-                   ("eps_v_res", "ε_v,res ours [%]", "{:.2f}", "{:+.2f}", PERCENT))
+                   ("phi_bottom_peak_deg", "bottom-wall φ_peak ours [°]", "{:.1f}", "{:+.1f}", None),
+                   ("phi_bottom_res_deg", "bottom-wall φ_res ours [°]", "{:.1f}", "{:+.1f}", None),
+                   ("eps_v_res", "ε_v,res ours [%]", "{:.2f}", "{:+.2f}", PERCENT),
+                   ("eps_v_paper_res", "Δh/20 mm ours [%]", "{:.2f}", "{:+.2f}", PERCENT))
 _TABLE3_COLUMNS = (("A", "A ours", "{:.3g}", "{:+.3g}", None),
                    ("B", "B ours", "{:.3g}", "{:+.3g}", None),
                    ("t_s_d50", "t_s ours [d50]", "{:.1f}", "{:+.1f}", None))

@@ -210,6 +210,11 @@ def _results(run: "ShearRun", h: dict, p: dict) -> dict:
         ra, rb = res_mean(a), res_mean(b)
         return _finite(ra / rb) if ra is not None and rb else None
 
+    bottom = None               # the bottom wall's own friction atan(T_bottom/N_bottom)
+    if "T_bottom" in h:
+        bottom = measure.peak_and_residual(
+            u, np.degrees(np.arctan2(np.asarray(h["T_bottom"], float), np.asarray(h["N_bottom"], float))),
+            window=min(PEAK_WINDOW, PEAK_WINDOW_FRACTION * cfg.u_max), residual=cfg.residual)
     dh = res_mean("z_top")
     dh = dh - run.sp.info["z_top0"] if dh is not None else None
     means = _interface_means(run.state["residual_samples"], cfg.d50)
@@ -230,6 +235,7 @@ def _results(run: "ShearRun", h: dict, p: dict) -> dict:
         "inertial_number_res": res_mean("inertial_number"),
         "phi_bottom_res_deg": (_finite(math.degrees(math.atan2(Tb, Nb))) if Tb is not None and Nb
                                else res_mean("phi_bottom_deg")),
+        "phi_bottom_peak_deg": _finite(bottom.peak) if bottom is not None else None,
         "N_bottom_over_N_top_res": res_ratio("N_bottom", "N") if cfg.mode == "box" else None,
         "sigma_n_err_res": res_mean("sigma_n_err"),
         "sigma_n_err_max": max_sigma_n_error(u, h["sigma_n_err"]),
