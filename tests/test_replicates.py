@@ -390,3 +390,32 @@ def test_report_without_replicates_draws_no_error_bars(tmp_path, monkeypatch):
     write_report(out)
     md = (out / "report.md").read_text()
     assert calls == [] and "**Replicates**" not in md and "| model | R_n | A ours |" in md
+
+
+def _die_or_wait(model, rn, folder, preset, ov, threads):
+    """A pool task: the case at R_n 1 kills its own worker; the other waits for it."""
+    import os
+    import signal
+    import time
+
+    if rn == 1.0:
+        time.sleep(0.5)
+        os.kill(os.getpid(), signal.SIGKILL)
+    time.sleep(5.0)
+    return folder, {"ok": True}, None
+
+
+def test_a_killed_worker_fails_its_cases_with_one_line_instead_of_a_traceback(tmp_path):
+    """The local pool stops every case when one worker dies (BrokenProcessPool): the sweep
+    reports them as failed, resumable, and returns (the cases keep their checkpoints)."""
+    from bridge.cases import WORKER_DIED, Case, run_cases
+
+    work = [Case("spheres", rn, str(tmp_path / f"c{rn:g}"), "tiny", {}, 1, task=_die_or_wait)
+            for rn in (1.0, 0.5)]
+    done, lines = [], []
+    run_cases(work, 2, on_done=done.append, log=lines.append)
+    assert sorted(r.folder for r in done) == sorted(c.folder for c in work)   # each once
+    by = {r.folder: r for r in done}
+    assert by[work[0].folder].error == WORKER_DIED and by[work[0].folder].stats is None
+    # the other case either finished before the pool broke or was stopped with it
+    assert by[work[1].folder].error in (None, WORKER_DIED)

@@ -334,6 +334,9 @@ def _pool_task(case: Case) -> CaseResult:
     return CaseResult(folder, stats, err, time.time() - t0)
 
 
+#: the error of the cases a killed worker process took down with the pool
+WORKER_DIED = ("a worker process died (killed, or out of memory) and the pool stopped its "
+               "cases; each keeps its last checkpoint: run the same command again to resume")
 #: seconds between the pool's progress lines of running cases
 PROGRESS_EVERY = 60.0
 #: seconds a worker gets to checkpoint after Ctrl-C before it is sent SIGINT itself
@@ -384,10 +387,21 @@ def run_cases(work: list[Case], jobs: int, *, on_done, log=print, runner=None,
         while pending:
             finished, pending = cf.wait(pending, timeout=1.0, return_when=cf.FIRST_COMPLETED)
             _drain(events, pids, progress)
+            broken = False
             for f in finished:
-                res = f.result()
+                try:
+                    res = f.result()
+                except cf.process.BrokenProcessPool:
+                    broken = True
+                    continue
                 on_done(res)
                 progress.finished(res.folder, res.error is None)
+            if broken:     # a worker was killed: the pool stops every case it held
+                for f in [f for f in futs if f in pending or not f.done() or f.exception()]:
+                    c = futs[f]
+                    on_done(CaseResult(c.folder, None, WORKER_DIED, 0.0))
+                    progress.finished(c.folder, False)
+                break
             if time.time() - last >= progress_every and pending:
                 last = time.time()
                 log(progress.running_line())
