@@ -220,7 +220,7 @@ def test_c_coordination_times_and_fe_tables(tmp_path):
     assert "DEM 600 s, FE 9 s (10.2 min)" in md
 
 
-def test_laws_table_reads_the_laws_file_and_eqs_7_9(tmp_path):
+def test_laws_table_reads_the_laws_file_and_the_papers_spheres_values(tmp_path):
     from bridge.laws import Laws, fit_laws
     from bridge.stats import read_stats
 
@@ -232,12 +232,16 @@ def test_laws_table_reads_the_laws_file_and_eqs_7_9(tmp_path):
     laws = Laws.read(out / "laws_spheres.json")
     a = next(r for r in rows if r["law"] == "A")
     assert a["source"] == "fitted" and a["coef"] == laws.A.params["a"]
-    assert a["paper_value"] == reference.EQ7_A_SLOPE and a["ratio"] == pytest.approx(
-        laws.A.params["a"] / 0.5)
+    # spheres are compared with the paper's spheres values (Table 3), not eq 7 (clumps):
+    # least squares of A = a Rn through (0.5, 0.25), (0.25, 0.07), (0.1, 0.03), (0.01, 0.01)
+    a_paper = (0.5 * 0.25 + 0.25 * 0.07 + 0.1 * 0.03 + 0.01 * 0.01) / (0.25 + 0.0625 + 0.01 + 1e-4)
+    assert a["paper_value"] == pytest.approx(a_paper, rel=1e-9) != reference.EQ7_A_SLOPE
+    assert a["ratio"] == pytest.approx(laws.A.params["a"] / a_paper)
     # the synthetic A = 0.9 Rn over the interface runs (R_n < 0.75): a = 0.9 exactly
     assert laws.A.params["a"] == pytest.approx(0.9, rel=1e-9)
     md = (out / "report.md").read_text()
-    assert f"a = {laws.A.params['a']:.4g}" in md and "`A = 0.5*Rn` (eq 7)" in md
+    assert f"a = {laws.A.params['a']:.4g}" in md
+    assert "`A = 0.4513*Rn` (least squares on the paper's spheres values)" in md
     assert "Laws spheres: fitted from 4 run(s)" in md
 
 

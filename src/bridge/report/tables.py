@@ -124,8 +124,28 @@ def table_c(data: ReportData) -> list[dict]:
     return rows
 
 
+def _paper_law(paper, q: str, model: str, Rn_crit: float):
+    """(the paper's law to compare a fitted law with, its source): eqs 7-9, which the paper
+    fits to clumps, or for spheres the same form fitted by least squares to the paper's
+    spheres values (Table 3's A, section 4.2.5's C) where it reports them (issue 17)."""
+    pl = paper.law(q)
+    if pl is None or model == "clumps":
+        return pl, _EQ.get(q)
+    import numpy as np
+
+    from ..laws.fit import Points, fit_law
+
+    pts = [(rn, v) for rn, v in reference.points(q, model) if rn < Rn_crit and (q != "C" or rn > 0)]
+    if len(pts) < 2:
+        return pl, _EQ.get(q)
+    law = fit_law(Points(q, np.array([p[0] for p in pts]), np.array([p[1] for p in pts])),
+                  pl.form, Rn_crit=Rn_crit)
+    return law, f"least squares on the paper's {model} values"
+
+
 def table_laws(data: ReportData) -> list[dict]:
-    """Fitted laws against eqs 7-9 (section 5)."""
+    """Fitted laws against the paper's (section 5): eqs 7-9 for clumps, the paper's spheres
+    values fitted in the same form for spheres (:func:`_paper_law`)."""
     from ..laws import Laws
 
     paper = Laws.paper()
@@ -135,13 +155,15 @@ def table_laws(data: ReportData) -> list[dict]:
             law = li.laws.law(q)
             if law is None:                 # no friction law (fit failed, or an older file)
                 continue
-            pl = paper.law(q)               # None for phi_w: the paper gives Table 2, no equation
+            # None for phi_w: the paper gives Table 2, no equation
+            pl, psource = _paper_law(paper, q, m, li.laws.Rn_crit)
             pname, pval = next(iter(pl.params.items())) if pl is not None else (None, None)
             coef = law.params.get(pname) if pl is not None and law.form == pl.form else None
             rows.append({"model": m, "law": q, "source": li.source, "error": li.error,
                          "expression": law.expression, "form": law.form,
                          "params": dict(law.params), "stderr": dict(law.stderr),
                          "paper_expression": None if pl is None else pl.expression,
+                         "paper_source": psource,
                          "paper_param": pname, "paper_value": pval, "coef": coef,
                          "ratio": _ratio(coef, pval), "r2": num(law.r2),
                          "n_points": law.n_points, "Rn_range": list(law.Rn_range),
@@ -398,7 +420,7 @@ def md_table_laws(rows) -> str:
                                                         if r["stderr"].get(k) is not None else "")
                          for k, v in r["params"].items())
         src = "fitted" if r["source"] == "fitted" else "paper's eqs 7–9 (no fit, see above)"
-        paper = (f"`{r['paper_expression']}` ({_EQ[r['law']]})" if r["paper_expression"]
+        paper = (f"`{r['paper_expression']}` ({r.get('paper_source') or _EQ[r['law']]})" if r["paper_expression"]
                  else "Table 2 (values, no equation)")
         verdict = r.get("verdict", "unchecked")
         if r.get("problems"):
