@@ -88,9 +88,10 @@ def with_seed(ov: dict, seed: int | None) -> dict:
 
 
 # ------------------------------------------------------------------ recorded settings
-def check_case_config(folder: Path, cfg) -> None:
+def check_case_config(folder: Path, cfg, changes=None) -> None:
     """An existing case folder must hold the same configuration (the thread count aside);
-    ValueError (one line) naming the changed parameters otherwise."""
+    ValueError (one line) naming the changed parameters otherwise.  ``changes(old, cfg)``
+    lists the changed fields (default: the shear test's ``config_changes``)."""
     p = Path(folder) / "config.json"
     if not p.exists():
         return
@@ -98,9 +99,10 @@ def check_case_config(folder: Path, cfg) -> None:
         old = read_json(p)["config"]
     except (OSError, KeyError, TypeError, ValueError):
         return
-    from dem.scenarios.shear_box import config_changes
+    if changes is None:
+        from dem.scenarios.shear_box import config_changes as changes
 
-    diff = [k for k in config_changes(old, cfg) if k != "threads"]
+    diff = [k for k in changes(old, cfg) if k != "threads"]
     if diff:
         raise ValueError(f"{folder} was run with other settings (changed: {', '.join(diff)}); "
                          "use another -o folder or remove that case folder")

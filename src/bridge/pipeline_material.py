@@ -53,7 +53,7 @@ from typing import TYPE_CHECKING
 
 from dembc_common.files import atomic_write_json, atomic_write_text, read_json, sha256
 
-from .cases import Case, case_threads, numba_pool_at_least
+from .cases import Case, case_threads, check_case_config, numba_pool_at_least
 from .cluster import run_work
 from .pipeline_stage import StageLog, fmt, no_threads
 
@@ -161,25 +161,20 @@ def _jsonable(d: dict) -> dict:
     return json.loads(json.dumps(d))
 
 
+def _triax_changes(old: dict, cfg) -> list[str]:
+    """Fields in which ``cfg`` differs from a stored triax configuration (a field added
+    since the folder was written counts as its default)."""
+    from dem.scenarios.triaxial import TriaxialConfig
+
+    new, defaults = _jsonable(cfg.to_dict()), _jsonable(TriaxialConfig().to_dict())
+    return sorted(k for k in set(old) | set(new)
+                  if old.get(k, defaults.get(k)) != new.get(k, defaults.get(k)))
+
+
 def check_triax_folder(case: TriaxCase) -> None:
     """An existing run folder must hold the same configuration (threads aside; a field added
     since counts as its default): ValueError naming the changed fields otherwise."""
-    from dem.scenarios.triaxial import TriaxialConfig
-
-    p = Path(case.folder) / "config.json"
-    new = _jsonable(triax_config(case).to_dict())
-    if not p.is_file():
-        return
-    try:
-        old = read_json(p)["config"]
-    except (OSError, KeyError, TypeError, ValueError):
-        return
-    defaults = _jsonable(TriaxialConfig().to_dict())
-    diff = sorted(k for k in set(old) | set(new) if k != "threads"
-                  and old.get(k, defaults.get(k)) != new.get(k, defaults.get(k)))
-    if diff:
-        raise ValueError(f"{case.folder} was run with other settings (changed: "
-                         f"{', '.join(diff)}); use another -o folder or remove that folder")
+    check_case_config(case.folder, triax_config(case), changes=_triax_changes)
 
 
 def run_triax_case(model, sigma_c, folder, preset, ov, threads) -> tuple:

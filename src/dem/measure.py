@@ -358,6 +358,20 @@ class InterfaceForces:
     count: int        #: contacts in the window
 
 
+def wall_contact_window(w_wall, w_point, bottom, x_mid: float, y_mid: float, D: float,
+                        d50: float, half_width: float = 2.5, full_width: bool = False,
+                        Lx: float | None = None) -> np.ndarray:
+    """Mask of the ``bottom`` wall contacts whose point lies in x_mid +- half_width d50 and
+    (unless ``full_width``) y_mid +- half_width d50, periodic in y with D and in x with
+    ``Lx`` (the paper's 5 d50 x 5 d50 area, Fig. 23)."""
+    c = np.asarray(w_point, float).reshape(-1, 3)
+    on = np.isin(np.asarray(w_wall), np.atleast_1d(bottom))
+    on &= _window(c[:, 0] - x_mid, half_width * d50, Lx or 0.0)
+    if not full_width:
+        on &= _window(c[:, 1] - y_mid, half_width * d50, D)
+    return on
+
+
 def interface_forces(X, body, w_member, w_wall, w_force, w_point, bottom, x_mid: float,
                      y_mid: float, D: float, d50: float, w_moment=None, half_width: float = 2.5,
                      full_width: bool = False, Lx: float | None = None) -> InterfaceForces:
@@ -376,10 +390,7 @@ def interface_forces(X, body, w_member, w_wall, w_force, w_point, bottom, x_mid:
     wm = np.asarray(w_member, int)
     f = np.asarray(w_force, float).reshape(-1, 3)
     c = np.asarray(w_point, float).reshape(-1, 3)
-    on = np.isin(np.asarray(w_wall), np.atleast_1d(bottom))
-    on &= _window(c[:, 0] - x_mid, half_width * d50, Lx or 0.0)
-    if not full_width:
-        on &= _window(c[:, 1] - y_mid, half_width * d50, D)
+    on = wall_contact_window(w_wall, c, bottom, x_mid, y_mid, D, d50, half_width, full_width, Lx)
     f, c, g = f[on], c[on], body[wm[on]]
     r = min_image(c - X[g], (Lx or 0.0, D, 0.0))
     my = r[:, 2] * f[:, 0] - r[:, 0] * f[:, 2]

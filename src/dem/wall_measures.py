@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .measure import _window, min_image
+from .measure import min_image, wall_contact_window
 
 __all__ = ["C_AVERAGES", "C_MOMENTS", "C_LEVERS", "C_DEFAULT", "c_variant_names",
            "moment_readings", "combine_readings", "ShearZone", "shear_zone",
@@ -70,10 +70,7 @@ def moment_readings(X, xm, body, w_member, w_wall, w_force, w_point, w_moment, b
     f = np.asarray(w_force, float).reshape(-1, 3)
     c = np.asarray(w_point, float).reshape(-1, 3)
     M = np.asarray(w_moment, float).reshape(-1, 3)
-    on = np.isin(np.asarray(w_wall), np.atleast_1d(bottom))
-    on &= _window(c[:, 0] - x_mid, half_width * d50, Lx or 0.0)
-    if not full_width:
-        on &= _window(c[:, 1] - y_mid, half_width * d50, D)
+    on = wall_contact_window(w_wall, c, bottom, x_mid, y_mid, D, d50, half_width, full_width, Lx)
     f, c, M, mem = f[on], c[on], M[on], wm[on]
     g = body[mem]
     grains, gi = np.unique(g, return_inverse=True)

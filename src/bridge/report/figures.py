@@ -353,27 +353,35 @@ def _fe_block(f, U_target):
     return {k: np.asarray(v)[sel] for k, v in p.items()}, float(U)
 
 
+def _profile_lines(ax_u, ax_w, data, model, rn, dem_style: dict, fe_style):
+    """u_x/u_box (``ax_u``) and omega (``ax_w``) across the height at one R_n: the DEM's
+    residual-window means (profiles.csv, drawn with ``dem_style``) and each FE mode's saved
+    profile at the U closest to the DEM's u_x (``fe_style(f, U)`` -> plot keywords)."""
+    c = data.case(model, rn)
+    U_dem = None
+    if c is not None and c.profiles is not None:
+        U_dem = c.r("u_x")
+        h = c.profiles["h_d50"]
+        if U_dem:
+            ax_u.plot(c.profiles["u_x"] / U_dem, h, ms=3, lw=0.8, **dem_style)
+        ax_w.plot(c.profiles["omega"], h, ms=3, lw=0.8, **dem_style)
+    for f in data.fe_cases(model, rn):
+        blk, U = _fe_block(f, U_dem)
+        if blk is None or not U:
+            continue
+        style = fe_style(f, U)
+        ax_u.plot(blk["u_x"] / U, blk["h_d50"], **style)
+        ax_w.plot(blk["omega"], blk["h_d50"], **style)
+
+
 def _profile_column(data, ax_u, ax_w, rn):
     """One R_n of Fig. 14: u_x/u_box (``ax_u``) and omega (``ax_w``), DEM and FE, per model."""
     for m in MODELS:
-        c = data.case(m, rn)
-        U_dem = None
-        if c is not None and c.profiles is not None:
-            U_dem = c.r("u_x")
-            h = c.profiles["h_d50"]
-            if U_dem:
-                ax_u.plot(c.profiles["u_x"] / U_dem, h, marker=_MARK[m], ms=3, lw=0.8,
-                          color=_MODEL_COLOUR[m], label=f"{m} DEM")
-            ax_w.plot(c.profiles["omega"], h, marker=_MARK[m], ms=3, lw=0.8,
-                      color=_MODEL_COLOUR[m], label=f"{m} DEM")
-        for f in data.fe_cases(m, rn):
-            blk, U = _fe_block(f, U_dem)
-            if blk is None or not U:
-                continue
-            style = dict(ls=_MODE_STYLE.get(f.mode, "-."), lw=1.5, color=_MODEL_COLOUR[m],
-                         alpha=0.6, label=f"{m} FE {f.mode}")
-            ax_u.plot(blk["u_x"] / U, blk["h_d50"], **style)
-            ax_w.plot(blk["omega"], blk["h_d50"], **style)
+        _profile_lines(ax_u, ax_w, data, m, rn,
+                       dict(marker=_MARK[m], color=_MODEL_COLOUR[m], label=f"{m} DEM"),
+                       lambda f, U, m=m: dict(ls=_MODE_STYLE.get(f.mode, "-."), lw=1.5,
+                                              color=_MODEL_COLOUR[m], alpha=0.6,
+                                              label=f"{m} FE {f.mode}"))
 
 
 def fig_profiles(data, folder) -> str | None:
@@ -419,24 +427,10 @@ def _phi_panel(ax, data, model, rn):
 def _height_panels(ax_u, ax_w, data, model, rn):
     """u_x/u_box and omega across the height at one R_n: the DEM's residual-window means
     (profiles.csv) and each FE mode's saved profile at the U closest to the DEM's u_x."""
-    c = data.case(model, rn)
-    U_dem = None
-    if c is not None and c.profiles is not None:
-        U_dem = c.r("u_x")
-        h = c.profiles["h_d50"]
-        if U_dem:
-            ax_u.plot(c.profiles["u_x"] / U_dem, h, marker="o", ms=3, lw=0.8, color=_DEM_COLOUR,
-                      label="DEM")
-        ax_w.plot(c.profiles["omega"], h, marker="o", ms=3, lw=0.8, color=_DEM_COLOUR,
-                  label="DEM")
-    for f in data.fe_cases(model, rn):
-        blk, U = _fe_block(f, U_dem)
-        if blk is None or not U:
-            continue
-        style = dict(ls=_MODE_STYLE.get(f.mode, "-."), color=_MODE_COLOUR.get(f.mode, "tab:grey"),
-                     lw=1.5, label=f"FE {f.mode} (U = {MM_PER_M * U:.2f} mm)")
-        ax_u.plot(blk["u_x"] / U, blk["h_d50"], **style)
-        ax_w.plot(blk["omega"], blk["h_d50"], **style)
+    _profile_lines(ax_u, ax_w, data, model, rn, dict(marker="o", color=_DEM_COLOUR, label="DEM"),
+                   lambda f, U: dict(ls=_MODE_STYLE.get(f.mode, "-."),
+                                     color=_MODE_COLOUR.get(f.mode, "tab:grey"), lw=1.5,
+                                     label=f"FE {f.mode} (U = {MM_PER_M * U:.2f} mm)"))
     for ax, xlabel in ((ax_u, "u_x / u_box"), (ax_w, "ω [rad] (clockwise +)")):
         ax.set_xlabel(xlabel)
         ax.set_ylabel("h / d50")
