@@ -93,7 +93,7 @@ def test_points_from_stats_results_in_tan_and_errors_propagated():
             self.Rn, self._v, self._e = rn, {"phi_res_deg": res, "phi_peak_deg": pk}, err
 
         def value(self, k):
-            return self._v[k]
+            return self._v.get(k)
 
         def err(self, k):
             return self._e
@@ -105,6 +105,41 @@ def test_points_from_stats_results_in_tan_and_errors_propagated():
     assert pts["phi_w"].err[0] == pytest.approx(math.radians(0.5) / math.cos(math.radians(20)) ** 2)
     with pytest.raises(LawsError, match="phi_res_deg_err"):
         friction_points([S(0.1, 20.0, 25.0, 0.5), S(0.5, 30.0, 40.0, None)])
+
+
+def test_friction_points_take_the_bottom_wall_friction_where_every_run_has_it():
+    """Box mode: the FE's wall is the bottom wall, so tan phi_w is fitted to
+    atan(T_bottom/N_bottom), not to atan(T/N_top) (inflated by N_bottom/N_top in a short box);
+    one run without it (a stats.json of before the bottom-wall figures): phi_w for all."""
+    class S:
+        def __init__(self, rn, v):
+            self.Rn, self._v = rn, v
+
+        def value(self, k):
+            return self._v.get(k)
+
+        def err(self, k):
+            return None
+
+    box = {"phi_res_deg": 42.0, "phi_peak_deg": 63.0,
+           "phi_bottom_res_deg": 36.0, "phi_bottom_peak_deg": 49.0}
+    pts = friction_points([S(1.0, box), S(0.5, dict(box, phi_bottom_res_deg=35.0))])
+    assert pts["phi_w"].source == "phi_bottom_res_deg"
+    assert pts["phi_w_peak"].source == "phi_bottom_peak_deg"
+    assert pts["phi_w"].value.tolist() == pytest.approx([math.tan(math.radians(36)),
+                                                         math.tan(math.radians(35))])
+    assert pts["phi_w_peak"].value[0] == pytest.approx(math.tan(math.radians(49)))
+    old = {"phi_res_deg": 30.0, "phi_peak_deg": 40.0}
+    pts = friction_points([S(1.0, box), S(0.5, old)])
+    assert pts["phi_w"].source == "phi_res_deg"
+    assert pts["phi_w"].value.tolist() == pytest.approx([math.tan(math.radians(42)),
+                                                         math.tan(math.radians(30))])
+    laws = fit_points({**{q: Points(q, np.array([0.01, 0.1, 0.5]), np.array(v))
+                          for q, v in (("A", [0.005, 0.05, 0.25]), ("B", [0.99, 0.9, 0.5]),
+                                       ("C", [100.0, 10.0, 2.0]))},
+                       **friction_points([S(1.0, box), S(0.5, box), S(0.1, box)])})
+    assert laws.provenance["friction_source"] == {"phi_w": "phi_bottom_res_deg",
+                                                  "phi_w_peak": "phi_bottom_peak_deg"}
 
 
 # ---- laws.json -----------------------------------------------------------------------

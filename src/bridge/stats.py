@@ -115,8 +115,12 @@ class InterfaceStats:
         return self.config.model
 
     def value(self, name: str) -> float | None:
-        """A result by name ("A", "B", "C", ...)."""
-        return getattr(self.results, name)
+        """A result by name: a field ("A", "B", "C", ...) or a key kept in ``extra``
+        (e.g. ``phi_bottom_res_deg``); None where the run does not have it."""
+        if name in _RESULT_FIELDS:
+            return getattr(self.results, name)
+        v = self.results.extra.get(name)
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
 
     def err(self, name: str) -> float | None:
         """The standard error of a result (from ``<name>_err``), or None if not given."""

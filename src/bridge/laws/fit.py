@@ -12,7 +12,8 @@ import numpy as np
 
 from .. import reference
 from .forms import (ALL_QUANTITIES, DEFAULT_CANDIDATES, DOMAINS, FRICTION, FRICTION_SOURCES,
-                    QUANTITIES, RN_CRIT, LawsError, get_form)
+                    PAPER_FRICTION, QUANTITIES, RN_CRIT, LawsError, get_form)
+from ..wall_friction import friction_key
 from .model import Law, Laws
 from .verdict import EXACT_FIT_1_MINUS_R2, aicc_of, with_verdict
 
@@ -34,11 +35,12 @@ class Points:
     value: np.ndarray
     err: np.ndarray | None = None
     n: np.ndarray | None = None
+    source: str | None = None       #: the stats.json result the values come from, if named
 
     def _take(self, m) -> "Points":
         return Points(self.quantity, self.Rn[m], self.value[m],
                       None if self.err is None else self.err[m],
-                      None if self.n is None else self.n[m])
+                      None if self.n is None else self.n[m], self.source)
 
     def select(self, domain: str, Rn_crit: float, positive_Rn: bool = False) -> "Points":
         m = np.isfinite(self.value)
@@ -276,6 +278,9 @@ def fit_points(points: Mapping[str, Points], Rn_crit: float = RN_CRIT,
             **dict(provenance or {})}
     if not_fitted:
         prov["not_fitted"] = not_fitted
+    sources = {q: points[q].source for q in FRICTION if q in points and points[q].source}
+    if sources:
+        prov["friction_source"] = sources
     return Laws(**laws, Rn_crit=float(Rn_crit), provenance=prov)
 
 
@@ -353,16 +358,20 @@ def _tan_points(q: str, Rn, deg, err_deg=None) -> Points:
 
 def friction_points(runs: Sequence) -> dict[str, Points]:
     """tan phi_w,res (``phi_w``) and tan phi_w,peak (``phi_w_peak``) of each run, from the
-    stats.json results ``phi_res_deg`` / ``phi_peak_deg`` (and their ``_err``, all or none)."""
+    stats.json results named by :func:`friction_key` (the bottom-wall friction
+    ``phi_bottom_res_deg`` / ``phi_bottom_peak_deg`` where every run has it, else
+    ``phi_res_deg`` / ``phi_peak_deg``) and their ``_err``, all or none."""
     out = {}
     Rn = [s.Rn for s in runs]
-    for q, key in FRICTION_SOURCES.items():
+    for q in FRICTION:
+        key = friction_key(q, lambda k: all(s.value(k) is not None for s in runs))
         errs = [s.err(key) for s in runs]
         if any(e is not None for e in errs) and not all(e is not None and e > 0 for e in errs):
             raise LawsError(f"{key}_err must be > 0 in all runs or given in none (to weight the "
                             f"{q} fit)")
-        out[q] = _tan_points(q, Rn, [s.value(key) for s in runs],
-                             errs if all(e is not None for e in errs) else None)
+        t = _tan_points(q, Rn, [s.value(key) for s in runs],
+                        errs if all(e is not None for e in errs) else None)
+        out[q] = replace(t, source=key)
     return out
 
 
@@ -381,9 +390,12 @@ def points_from_aggregate(agg) -> dict[str, Points]:
     for q in QUANTITIES:
         out[q] = Points(q, Rn, column(q, "mean"), column(q, "se"),
                         np.array([g.get(q).n for g in groups], int))
-    for q, key in FRICTION_SOURCES.items():
+    for q in FRICTION:
+        key = friction_key(q, lambda k: all(g.get(k).n > 0 and g.get(k).missing == 0
+                                            for g in groups))
         t = _tan_points(q, Rn, column(key, "mean"), column(key, "se"))
-        out[q] = Points(q, t.Rn, t.value, t.err, np.array([g.get(key).n for g in groups], int))
+        out[q] = Points(q, t.Rn, t.value, t.err, np.array([g.get(key).n for g in groups], int),
+                        key)
     return out
 
 
@@ -430,7 +442,7 @@ def paper_points(model: str = "clumps") -> dict[str, Points]:
         if not pts:
             raise LawsError(f"the paper reports no {q} values for {model}")
         out[q] = Points(q, np.array([p[0] for p in pts]), np.array([p[1] for p in pts]))
-    for q, key in FRICTION_SOURCES.items():
+    for q, key in PAPER_FRICTION.items():
         pts = reference.points(key, model)
         out[q] = _tan_points(q, [p[0] for p in pts], [p[1] for p in pts])
     return out

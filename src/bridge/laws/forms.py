@@ -9,17 +9,14 @@ from typing import Callable, Mapping
 import numpy as np
 
 from .. import reference
+from ..wall_friction import FRICTION, FRICTION_SOURCES, PAPER_FRICTION
 
 __all__ = ["LawsError", "QUANTITIES", "FRICTION", "ALL_QUANTITIES", "DOMAINS", "RN_CRIT",
            "FULLY_ROUGH", "Form", "FORMS", "PAPER_FORMS", "DEFAULT_CANDIDATES",
-           "FRICTION_SOURCES", "get_form"]
+           "FRICTION_SOURCES", "PAPER_FRICTION", "get_form"]
 
 QUANTITIES = ("A", "B", "C")
-#: The wall friction laws, y = tan(phi_w) against R_n: residual (the FE's limit) and peak.
-FRICTION = ("phi_w", "phi_w_peak")
 ALL_QUANTITIES = QUANTITIES + FRICTION
-#: The stats.json result each friction law is fitted to (degrees; the law is in tan phi_w).
-FRICTION_SOURCES = {"phi_w": "phi_res_deg", "phi_w_peak": "phi_peak_deg"}
 DOMAINS = ("interface", "all")
 RN_CRIT = reference.RN_CRIT
 FULLY_ROUGH = {"u": 0.0, "v": 0.0, "omega": 0.0}

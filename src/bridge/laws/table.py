@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 from .. import reference
-from .forms import FRICTION, FRICTION_SOURCES
+from .forms import FRICTION, FRICTION_SOURCES, PAPER_FRICTION
 from .model import Laws
 
 __all__ = ["format_laws", "format_points", "fit_table", "verdict_lines"]
@@ -66,9 +66,15 @@ def _friction_rows(laws) -> list[str]:
             lines.append(f"{q:<4} none: {why}")
             continue
         lines += _fit_rows(q, law)
+    if laws.provenance.get("source") == "paper":
+        data = "Table 2's phi_w,res / phi_w,max"
+    else:
+        src = laws.provenance.get("friction_source") or {}
+        data = ("the stats.json " + " / ".join(src.get(q) or " or ".join(FRICTION_SOURCES[q])
+                                               for q in FRICTION)
+                + " (the bottom-wall friction where every run has it)")
     lines.append(f"phi_w = residual wall friction (the FE's wall limit), phi_w_peak = peak (for "
-                 f"comparison); fitted to tan(phi) of the stats.json {FRICTION_SOURCES['phi_w']}"
-                 f" / {FRICTION_SOURCES['phi_w_peak']}, the form of least AICc written "
+                 f"comparison); fitted to tan(phi) of {data}, the form of least AICc written "
                  f"(paper: Table 2, no equation).")
     return lines
 
@@ -161,7 +167,7 @@ def format_points(laws, points, labels=None) -> str:
                       _num(reference.value(q, rn, "clumps"), "{:.3g}")]
         for q in fr:
             cells += [_num(_deg(vals[q]), "{:.1f}"), _num(_deg(laws.law(q)(rn)), "{:.1f}"),
-                      _num(reference.value(FRICTION_SOURCES[q], rn, "clumps"), "{:.1f}")]
+                      _num(reference.value(PAPER_FRICTION[q], rn, "clumps"), "{:.1f}")]
         lines.append(f"{rn:>6g}  " + "  ".join(f"{c:>7}" for c in cells)
                      + f"  {fit['regime']:<11} {label}")
     lines.append("(fit and eq columns are what the FE applies: A = B = 0 when fully rough; "

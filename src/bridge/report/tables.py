@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 
 from .. import reference
+from ..wall_friction import FRICTION, friction_key
 from .data import MM_PER_M, PERCENT, ReportData, num
 from .validation import judge
 
@@ -39,7 +40,7 @@ _TABLE3_COLUMNS = (("A", "A ours", "{:.3g}", "{:+.3g}", None),
                    ("t_s_d50", "t_s ours [d50]", "{:.1f}", "{:+.1f}", None))
 #: FE layer against DEM, the values read as they are: (row key, result.json key, stats.json
 #: key); phi_res, the wall slip and rotation are computed (:func:`table_fe`)
-_FE_DEM_KEYS = (("phi_peak_deg", "phi_w_peak_deg", "phi_peak_deg"),
+_FE_DEM_KEYS = (("phi_peak_deg", "phi_w_peak_deg", "phi_w_peak"),
                 ("eps_v_res", "eps_v_res", "eps_v_res"),
                 ("t_s_d50", "t_s_d50", "t_s_d50"))
 _EQ = {"A": "eq 7", "B": "eq 8", "C": "eq 9"}
@@ -214,6 +215,20 @@ def _dem_zone(data: ReportData, m, rn):
     return states.pop() if len(states) == 1 else "mixed"
 
 
+def _dem_friction_key(data: ReportData, m, rn, key):
+    """The DEM result the FE's wall friction is compared with: for ``key`` "phi_w" /
+    "phi_w_peak" the bottom-wall friction where the runs at (m, rn) have it, else phi_w
+    (:func:`bridge.wall_friction.friction_key`, the same choice as the friction law's fit); any
+    other ``key`` as it is."""
+    if key not in FRICTION:
+        return key
+    def has(k):
+        st = data.stat(m, rn, k)
+        return st is not None and st.n > 0 and st.missing == 0
+
+    return friction_key(key, has)
+
+
 def table_fe(data: ReportData) -> list[dict]:
     """FE layer against the DEM run at the same R_n (the mean over replicates); ``diff`` =
     FE - DEM.  phi_res: the FE's phi_w averaged over the DEM's residual window of u_x (the
@@ -240,6 +255,7 @@ def table_fe(data: ReportData) -> list[dict]:
                "U_max": num(params.get("U_max")), "H": num(params.get("H")),
                "has_dem": c is not None}
         for key, fek, demk in _FE_DEM_KEYS:
+            demk = _dem_friction_key(data, f.model, f.rn, demk)
             fe_v = num(r.get(fek))
             dem_v = _mean(data, f.model, f.rn, demk) if c else None
             row[key] = {"fe": fe_v, "dem": dem_v, "diff": _diff(fe_v, dem_v),
@@ -249,11 +265,12 @@ def table_fe(data: ReportData) -> list[dict]:
         end = num(r.get("phi_w_res_deg"))
         mean = fe_window_mean(h.get("U"), h.get("phi_w_deg"), *win) if win else None
         fe_res = mean if mean is not None else end
-        dem_res = _mean(data, f.model, f.rn, "phi_res_deg") if c else None
+        res_key = _dem_friction_key(data, f.model, f.rn, "phi_w")
+        dem_res = _mean(data, f.model, f.rn, res_key) if c else None
         row["phi_res_deg"] = {"fe": fe_res, "dem": dem_res, "diff": _diff(fe_res, dem_res),
                               "fe_from": "window" if mean is not None else "end",
                               "fe_end": end, "window": list(win) if win else None,
-                              **_spread(data, f.model, f.rn, "phi_res_deg")}
+                              "dem_key": res_key, **_spread(data, f.model, f.rn, res_key)}
         # the DEM t_s: a lower bound where the zone reaches the top, undefined if detached
         if c:
             row["t_s_d50"]["dem_lower_bound"] = (_mean(data, f.model, f.rn, "t_s_min_d50")
