@@ -104,6 +104,19 @@ def test_known_numbers_within_the_tolerances_exit_0(tmp_path, capsys):
     assert (out / "report" / "fig_fe_dem_spheres.png").is_file()
 
 
+def test_box_mode_dem_friction_is_the_bottom_wall_friction(tmp_path):
+    """A box run has atan(T/N_top) inflated by N_bottom/N_top; the FE's wall is the bottom
+    wall, so its phi_w is compared with atan(T_bottom/N_bottom) (bridge.wall_friction)."""
+    out = tmp_path / "out"
+    dem(out, 0.5, phi_peak=48.0, phi_res=40.0, phi_bottom_peak_deg=38.5,
+        phi_bottom_res_deg=32.0)
+    fe(out, 0.5)
+    row, = table_fe(collect(out))
+    assert row["phi_peak_deg"]["dem"] == 38.5 and row["phi_res_deg"]["dem"] == 32.0
+    assert row["phi_res_deg"]["dem_key"] == "phi_bottom_res_deg"
+    assert row["check"]["ok"]
+
+
 @pytest.mark.parametrize("dem_kw, fe_kw, failed", [
     (dict(phi_peak=36.9), {}, ["phi_peak"]),                  # FE 40 - 36.9 = 3.1 > 3
     (dict(phi_peak=37.1), {}, []),                            # 2.9
