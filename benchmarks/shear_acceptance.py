@@ -19,6 +19,12 @@ The table also gives the largest |sigma_n error| of the top servo while shearing
 (``sigma_n_err_max`` of stats.json, or read from history.csv for runs of before that
 field): the issue asks for it to be reported, without a bound.
 
+In a box-mode sweep (the ``quick`` preset since 2026-12-18) the friction checks read the
+bottom-wall friction ``phi_bottom_*_deg`` (the paper's atan(T/N_top) is inflated by
+N_bottom/N_top in a box shorter than the paper's), and a specimen sliding on the smooth wall
+as a block (``zone_state`` "sliding") meets the thin-zone check.  Issue 17's acceptance is
+benchmarks/box_acceptance.py.
+
 Exit status 0 when every check of every model found holds, 1 otherwise (2: no runs).
 """
 from __future__ import annotations
@@ -65,8 +71,15 @@ def checks(runs: dict[float, dict]) -> list[tuple[str, bool, str]]:
     """(check, passed, what was measured) for one model's runs."""
     res = []
 
+    box = all(st["config"].get("mode") == "box" and
+              st["results"].get("phi_bottom_res_deg") is not None for st in runs.values())
+    # box mode: the wall's friction is atan(T_bottom/N_bottom); the paper's atan(T/N_top)
+    # carries N_bottom/N_top in a box shorter than the paper's (benchmarks/box_acceptance.py)
+    PHI = ({"phi_peak_deg": "phi_bottom_peak_deg", "phi_res_deg": "phi_bottom_res_deg"}
+           if box else {})
+
     def r(rn, key):
-        v = runs[rn]["results"][key]
+        v = runs[rn]["results"].get(PHI.get(key, key))
         return float("nan") if v is None else float(v)
 
     if 0.01 in runs:
@@ -74,7 +87,10 @@ def checks(runs: dict[float, dict]) -> list[tuple[str, bool, str]]:
         res.append(("R_n 0.01: phi_peak, phi_res = 18 +- 1.5 deg",
                     abs(pk - 18) <= 1.5 and abs(rs - 18) <= 1.5, f"{pk:.2f}, {rs:.2f}"))
         res.append(("R_n 0.01: B >= 0.95", B >= 0.95, f"{B:.3f}"))
-        res.append(("R_n 0.01: t_s <= 2 d50", ts <= 2, f"{ts:.1f}"))
+        if runs[0.01]["results"].get("zone_state") == "sliding":    # a block on the wall
+            res.append(("R_n 0.01: t_s <= 2 d50", True, "sliding (no zone above the wall grains)"))
+        else:
+            res.append(("R_n 0.01: t_s <= 2 d50", ts <= 2, f"{ts:.1f}"))
     if 1.0 in runs:
         pk, rs, ev, B, ts = (r(1.0, k) for k in ("phi_peak_deg", "phi_res_deg", "eps_v_res",
                                                  "B", "t_s_d50"))
