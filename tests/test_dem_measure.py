@@ -504,3 +504,23 @@ def test_core_void_ratio_leaves_out_the_wall_layer():
     assert e_box > 2 * E_SC
     with pytest.raises(ValueError, match="leaves no core"):
         ms.core_void_ratio((0, 0, 0), (L, L, L), xm, rm, margin=L / 2)
+
+
+# ---- the core void ratio with a periodic axis ----------------------------------------
+def test_core_void_ratio_of_a_simple_cubic_lattice_periodic_in_y():
+    """Spheres of radius a/2 on a simple cubic lattice of spacing a, periodic in y over 4a:
+    solid fraction pi/6, e = 6/pi - 1, with the core cut through sphere centres in x and z
+    (margin 1.5a there, none along the periodic y).  Tolerance 0.007: the sampling error
+    void_ratio_cells states for 2^16 Sobol points at e ~ 0.9 (2^18 are used here)."""
+    a = 1.0
+    g = np.arange(0, 11) * a
+    X, Y, Z = np.meshgrid(g, np.arange(4) * a, g, indexing="ij")
+    x = np.c_[X.ravel(), Y.ravel(), Z.ravel()]
+    r = np.full(len(x), 0.5 * a)
+    e = ms.core_void_ratio((1.0, 0.0, 1.0), (9.0, 4.0, 9.0), x, r, (1.5 * a, 0.0, 1.5 * a),
+                           n_points=2 ** 18, period=(0.0, 4.0 * a, 0.0))
+    assert e == pytest.approx(6 / math.pi - 1, abs=0.007)
+    # without the periodic images the spheres at y = 0 lose their halves below it: looser
+    e_np = ms.core_void_ratio((1.0, 0.0, 1.0), (9.0, 4.0, 9.0), x, r, (1.5 * a, 0.0, 1.5 * a),
+                              n_points=2 ** 18)
+    assert e_np > e + 0.05

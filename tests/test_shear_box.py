@@ -491,3 +491,11 @@ def test_box_lateral_walls_held_or_following_the_top(tmp_path, motion):
 
     Nb, Nt = (residual_mean(h["u_x"], h[c], *cfg.residual)[0] for c in ("N_bottom", "N"))
     assert r["N_bottom_over_N_top_res"] == pytest.approx(Nb / Nt, rel=1e-12)
+    # the core's void ratio (2 d50 off every wall): recomputed from the saved specimen, and
+    # below the box's e0, which also counts the grooves and the walls' looser grain layers
+    # (the quick box: 0.53 against 0.57, docs/shear_box.md "Void ratio")
+    from dem.scenarios.shear_prep import core_void_ratio, load_specimen
+
+    e_core = core_void_ratio(load_specimen(tmp_path / motion))
+    assert r["e0_core"] == pytest.approx(e_core, rel=1e-12)
+    assert r["e0_core"] < stats["config"]["e0"]

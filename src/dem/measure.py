@@ -587,18 +587,22 @@ def void_ratio_cells(cells: Cells, xm, rm, z_wall: Callable | None = None,
     return out
 
 
-def core_void_ratio(lo, hi, xm, rm, margin: float, n_points: int = 2 ** 16) -> float:
-    """Void ratio of the core of a walled box [lo, hi] (m), the box shrunk by ``margin`` on
-    every side, by point sampling of the union of member spheres (:func:`void_ratio_cells`).
+def core_void_ratio(lo, hi, xm, rm, margin, n_points: int = 2 ** 16,
+                    period=(0.0, 0.0, 0.0)) -> float:
+    """Void ratio of the core of a walled box [lo, hi] (m), the box shrunk by ``margin`` (m;
+    a number, or one per axis: 0 along a periodic axis) on every side, by point sampling of
+    the union of member spheres (:func:`void_ratio_cells`, periodic images along the axes
+    with ``period`` > 0).
 
     Next to a flat wall the packing is looser (the grains cannot interpenetrate it): in the
     quick triaxial cube (10 d50) the whole-box e of the clumps is 0.54 where the core at
     1 d50 off the walls is 0.46 (the wall layer weighs less in larger specimens)."""
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    margin = np.broadcast_to(np.asarray(margin, float), (3,))
     size = hi - lo - 2.0 * margin
-    if not (margin >= 0 and np.all(size > 0)):
-        raise ValueError(f"margin {margin} m leaves no core in a {tuple(hi - lo)} m box")
-    cells = Cells(np.array([0.5 * (lo + hi)]), size, np.zeros(3))
+    if not (np.all(margin >= 0) and np.all(size > 0)):
+        raise ValueError(f"margin {tuple(margin)} m leaves no core in a {tuple(hi - lo)} m box")
+    cells = Cells(np.array([0.5 * (lo + hi)]), size, np.asarray(period, float))
     return float(void_ratio_cells(cells, xm, rm, n_points=n_points)[0].e)
 
 

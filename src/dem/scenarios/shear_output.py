@@ -223,6 +223,7 @@ def _results(run: "ShearRun", h: dict, p: dict) -> dict:
         "phi_peak_deg": _finite(pr.peak), "u_peak": _finite(pr.u_peak),
         "phi_res_deg": _finite(pr.residual), "eps_v_res": res_mean("eps_v"),
         "dh_res": dh, "eps_v_paper_res": dh / PAPER_HEIGHT if dh is not None else None,
+        "e0_core": _finite(run.sp.info["e0_core"]) if "e0_core" in run.sp.info else None,
         "coordination_max": float(np.nanmax(coord)), "coordination_res": res_mean("coordination"),
         "coordination_mech_max": (_finite(np.nanmax(np.asarray(h["coordination_mech"], float)))
                                   if "coordination_mech" in h else None),

@@ -50,6 +50,9 @@ PREP_VELOCITY_FACTOR = 20
 PREP_VELOCITY_MIN = 0.2
 #: equilibrium: unbalanced force ratio and sigma_n error (fraction) below these
 UNBALANCED_TOL = 0.05
+#: the core cell of ``e0_core``: this far [d50] off the tooth tips, the top and the lateral
+#: walls (periodic: off the tips and the top only), where the walls' looser layers are not
+CORE_MARGIN_D50 = 2.0
 SIGMA_N_TOL = 0.02
 #: a compaction level has stalled when e dropped less than STALL_DE over the last
 #: STALL_BLOCKS - 1 blocks (and sigma_n is held)
@@ -253,14 +256,32 @@ def prepare(cfg: ShearBoxConfig, log=print) -> Specimen:
     _restore_test_materials(sp)
     s.set_damping(cfg.damping)
     blocks, why = equilibrate(sp, cfg.prep_max_blocks)
-    sp.info.update({"e0": sp.void_ratio(), "prep_trace": trace, "prep_equilibrium": why,
+    sp.info.update({"e0": sp.void_ratio(), "e0_core": core_void_ratio(sp),
+                    "prep_trace": trace, "prep_equilibrium": why,
                     "prep_wall_s": time.time() - t0, "prep_steps": s.step,
                     "z_top0": sp.top_height()})
     e0 = sp.info["e0"]
     log(f"  specimen: {sp.info['n_grains']} grains, e0 = {e0:.4f} "
+        f"(core {CORE_MARGIN_D50:g} d50 off the walls: {sp.info['e0_core']:.4f}) "
         f"(target {cfg.e0}), height {sp.top_height() * 1e3:.3f} mm, {time.time() - t0:.0f} s"
         + e0_band_note(e0, cfg.e0, cfg.e0_tol))
     return sp
+
+
+def core_void_ratio(sp: Specimen) -> float:
+    """The void ratio of the specimen's core, ``CORE_MARGIN_D50`` off the tooth tips, the
+    top and the lateral walls, over the whole periodic width (and length, periodic mode)
+    (:func:`dem.measure.core_void_ratio`, 2^18 Sobol points).  The box's e0
+    (:meth:`Specimen.void_ratio`) also counts the grooves and the looser grain layers at the
+    walls, a few per cent of the reduced box's volume (docs/shear_box.md, Preparation)."""
+    cfg, s = sp.cfg, sp.system
+    m = CORE_MARGIN_D50 * cfg.d50
+    periodic = cfg.mode == "periodic"
+    lo = (0.0, 0.0, cfg.h_g)
+    hi = (cfg.length, cfg.width, sp.top_height())
+    return measure.core_void_ratio(lo, hi, s.M.x, s.M.rad, (0.0 if periodic else m, 0.0, m),
+                                   n_points=2 ** 18,
+                                   period=(cfg.length if periodic else 0.0, cfg.width, 0.0))
 
 
 # ============================================================================ files
