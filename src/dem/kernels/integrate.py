@@ -13,6 +13,11 @@ YADE's exactAsphericalRot scheme).
 
 Body flags: bit 0 = aspherical, bit 1 = kinematic (velocity and spin prescribed: the body
 moves and turns with them whatever the forces; its load is still recorded).
+
+``integrate_spheres`` is the scheme for a system of spheres only (member k = body k, the
+member arrays are the body arrays, no levers): the same arithmetic as ``integrate_bodies``
+there, without the member loop and the zero levers (13 % of the integration's time on the
+10k reference case, docs/engine.md).
 """
 import math
 
@@ -27,15 +32,130 @@ def _damp(a, v, dt, alpha):
     return a * (1.0 - alpha * sgn(a * (v + 0.5 * dt * a)))
 
 
+@njit(**JIT, inline="always")
+def _spin_sphere(qw, qx, qy, qz, wx, wy, wz, dt):
+    """q <- dq(w dt) q: rotation by |w| dt about w, dq = (cos(a/2), sin(a/2) w/|w|)."""
+    w2 = wx * wx + wy * wy + wz * wz
+    if w2 > 0.0:
+        a2 = w2 * dt * dt
+        if a2 < 1e-6:  # Taylor series, exact to round-off for a < 1e-3
+            c = 1.0 - a2 / 8.0 + a2 * a2 / 384.0
+            s = 0.5 * dt * (1.0 - a2 / 24.0 + a2 * a2 / 1920.0)
+        else:
+            wn = math.sqrt(w2)
+            c = math.cos(0.5 * wn * dt)
+            s = math.sin(0.5 * wn * dt) / wn
+        qw, qx, qy, qz = quat_mul(c, wx * s, wy * s, wz * s, qw, qx, qy, qz)
+        n2 = qw * qw + qx * qx + qy * qy + qz * qz
+        if abs(n2 - 1.0) > 1e-13:  # dq is unit to round-off: renormalize rarely
+            qw, qx, qy, qz = quat_normalize(qw, qx, qy, qz)
+    return qw, qx, qy, qz
+
+
+@njit(**JIT_PAR)
+def integrate_spheres(bx, bv, bq, bw, bm, bI, bflag, btheta, bu, bF, bT, mx0,
+                      f_buf, t_buf, gravity, dt, damping, mass_scale, period,
+                      bdisp2, bbad, vmax):
+    """:func:`integrate_bodies` for spheres only (the member arrays are the body arrays):
+    sum the chunk loads (and zero the buffers), integrate, write bF/bT, bdisp2 and bbad."""
+    nb = bx.shape[0]
+    nchunk = f_buf.shape[0]
+    for b in prange(nb):
+        Fx = 0.0
+        Fy = 0.0
+        Fz = 0.0
+        Tx = 0.0
+        Ty = 0.0
+        Tz = 0.0
+        for c in range(nchunk):
+            Fx += f_buf[c, b, 0]
+            Fy += f_buf[c, b, 1]
+            Fz += f_buf[c, b, 2]
+            Tx += t_buf[c, b, 0]
+            Ty += t_buf[c, b, 1]
+            Tz += t_buf[c, b, 2]
+            f_buf[c, b, 0] = 0.0
+            f_buf[c, b, 1] = 0.0
+            f_buf[c, b, 2] = 0.0
+            t_buf[c, b, 0] = 0.0
+            t_buf[c, b, 1] = 0.0
+            t_buf[c, b, 2] = 0.0
+        bF[b, 0] = Fx
+        bF[b, 1] = Fy
+        bF[b, 2] = Fz
+        bT[b, 0] = Tx
+        bT[b, 1] = Ty
+        bT[b, 2] = Tz
+        if (bflag[b] & 2) != 0:  # kinematic: prescribed velocity and spin are kept
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+            aax = 0.0
+            aay = 0.0
+            aaz = 0.0
+        else:
+            m = bm[b]
+            inv = 1.0 / (m * mass_scale)
+            ax = (Fx + m * gravity[0]) * inv
+            ay = (Fy + m * gravity[1]) * inv
+            az = (Fz + m * gravity[2]) * inv
+            iI = 1.0 / (bI[b, 0] * mass_scale)
+            aax = Tx * iI
+            aay = Ty * iI
+            aaz = Tz * iI
+            if damping > 0.0:
+                ax = _damp(ax, bv[b, 0], dt, damping)
+                ay = _damp(ay, bv[b, 1], dt, damping)
+                az = _damp(az, bv[b, 2], dt, damping)
+                aax = _damp(aax, bw[b, 0], dt, damping)
+                aay = _damp(aay, bw[b, 1], dt, damping)
+                aaz = _damp(aaz, bw[b, 2], dt, damping)
+        vx = bv[b, 0] + dt * ax
+        vy = bv[b, 1] + dt * ay
+        vz = bv[b, 2] + dt * az
+        bv[b, 0] = vx
+        bv[b, 1] = vy
+        bv[b, 2] = vz
+        bu[b, 0] += dt * vx
+        bu[b, 1] += dt * vy
+        bu[b, 2] += dt * vz
+        px = wrap(bx[b, 0] + dt * vx, period[0])
+        py = wrap(bx[b, 1] + dt * vy, period[1])
+        pz = wrap(bx[b, 2] + dt * vz, period[2])
+        bx[b, 0] = px
+        bx[b, 1] = py
+        bx[b, 2] = pz
+        if not (vx * vx + vy * vy + vz * vz <= vmax * vmax):  # also catches NaN
+            bbad[b] = 1
+        wx = bw[b, 0] + dt * aax
+        wy = bw[b, 1] + dt * aay
+        wz = bw[b, 2] + dt * aaz
+        qw, qx, qy, qz = _spin_sphere(bq[b, 0], bq[b, 1], bq[b, 2], bq[b, 3], wx, wy, wz, dt)
+        bw[b, 0] = wx
+        bw[b, 1] = wy
+        bw[b, 2] = wz
+        bq[b, 0] = qw
+        bq[b, 1] = qx
+        bq[b, 2] = qy
+        bq[b, 3] = qz
+        btheta[b, 0] += dt * wx
+        btheta[b, 1] += dt * wy
+        btheta[b, 2] += dt * wz
+        ddx = min_image(px - mx0[b, 0], period[0])
+        ddy = min_image(py - mx0[b, 1], period[1])
+        ddz = min_image(pz - mx0[b, 2], period[2])
+        bdisp2[b] = ddx * ddx + ddy * ddy + ddz * ddz
+
+
 @njit(**JIT_PAR)
 def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bu, bF, bT,
                      mx, mlev, mpb, mx0, mv, mw,
                      f_buf, t_buf, gravity, dt, damping, mass_scale, period,
-                     bdisp2, bbad, vmax, alias):
+                     bdisp2, bbad, vmax):
     """Sum member loads (and zero the buffers), integrate bodies, place members.
 
-    Members get their position x = X + lever, velocity V + W x lever and spin W
-    (``alias``: a system of spheres only, whose member arrays *are* the body arrays).
+    Members get their position x = X + lever, velocity V + W x lever and spin W (a system of
+    spheres only, whose member arrays *are* the body arrays, takes :func:`integrate_spheres`).
 
     Accumulates the unwrapped displacement bu and rotation btheta (integrals of v and w).
     Writes bF/bT (total load of this step, torque about the body centre), bdisp2[b]
@@ -173,21 +293,7 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bu, bF, 
             wx = bw[b, 0] + dt * aax
             wy = bw[b, 1] + dt * aay
             wz = bw[b, 2] + dt * aaz
-            w2 = wx * wx + wy * wy + wz * wz
-            if w2 > 0.0:
-                # rotation by |w| dt about w: dq = (cos(a/2), sin(a/2) w/|w|), a = |w| dt
-                a2 = w2 * dt * dt
-                if a2 < 1e-6:  # Taylor series, exact to round-off for a < 1e-3
-                    c = 1.0 - a2 / 8.0 + a2 * a2 / 384.0
-                    s = 0.5 * dt * (1.0 - a2 / 24.0 + a2 * a2 / 1920.0)
-                else:
-                    wn = math.sqrt(w2)
-                    c = math.cos(0.5 * wn * dt)
-                    s = math.sin(0.5 * wn * dt) / wn
-                qw, qx, qy, qz = quat_mul(c, wx * s, wy * s, wz * s, qw, qx, qy, qz)
-                n2 = qw * qw + qx * qx + qy * qy + qz * qz
-                if abs(n2 - 1.0) > 1e-13:  # dq is unit to round-off: renormalize rarely
-                    qw, qx, qy, qz = quat_normalize(qw, qx, qy, qz)
+            qw, qx, qy, qz = _spin_sphere(qw, qx, qy, qz, wx, wy, wz, dt)
         bw[b, 0] = wx
         bw[b, 1] = wy
         bw[b, 2] = wz
@@ -200,12 +306,6 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bu, bF, 
         btheta[b, 2] += dt * wz
         # place members rigidly; track displacement since the last list build
         dmax = 0.0
-        if alias:  # spheres only: member arrays are the body arrays
-            ddx = min_image(bx[b, 0] - mx0[b, 0], period[0])
-            ddy = min_image(bx[b, 1] - mx0[b, 1], period[1])
-            ddz = min_image(bx[b, 2] - mx0[b, 2], period[2])
-            bdisp2[b] = ddx * ddx + ddy * ddy + ddz * ddz
-            continue
         for k in range(bfirst[b], bfirst[b + 1]):
             if flag & 1:
                 lx, ly, lz = quat_rotate(qw, qx, qy, qz, mpb[k, 0], mpb[k, 1], mpb[k, 2])

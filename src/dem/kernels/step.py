@@ -12,7 +12,7 @@ from numba import njit
 
 from . import JIT
 from .cycles import cycles
-from .integrate import integrate_bodies
+from .integrate import integrate_bodies, integrate_spheres
 from .pairs import pair_forces
 from .walls import wall_forces
 
@@ -112,10 +112,15 @@ def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock, timers):
             c1 = cycles()
             timers[2] += c1 - c0
             c0 = c1
-        integrate_bodies(B.x, B.v, B.q, B.w, B.L, B.m, B.I, B.flag, B.first, B.theta, B.u, B.F, B.T,
-                         M.x, M.lever, M.pb, M.x0, M.v, M.w,
-                         BUF.f, BUF.t, S.gravity, dt, S.damping, S.mass_scale, S.period,
-                         BUF.disp2, BUF.bad, S.vmax, S.alias)
+        if S.alias:
+            integrate_spheres(B.x, B.v, B.q, B.w, B.m, B.I, B.flag, B.theta, B.u, B.F, B.T, M.x0,
+                              BUF.f, BUF.t, S.gravity, dt, S.damping, S.mass_scale, S.period,
+                              BUF.disp2, BUF.bad, S.vmax)
+        else:
+            integrate_bodies(B.x, B.v, B.q, B.w, B.L, B.m, B.I, B.flag, B.first, B.theta, B.u,
+                             B.F, B.T, M.x, M.lever, M.pb, M.x0, M.v, M.w,
+                             BUF.f, BUF.t, S.gravity, dt, S.damping, S.mass_scale, S.period,
+                             BUF.disp2, BUF.bad, S.vmax)
         if timed:
             c1 = cycles()
             timers[3] += c1 - c0
