@@ -15,7 +15,9 @@ model, our values beside the paper's, then the issue's checks:
   table shows both;
 * B: |B - paper| <= 0.1 (the paper's slip values are for clumps, section 4.2.2; for spheres
   they are only described in words, so the clumps values are the reference for both);
-* t_s: within +-30 % of the paper's (clumps, Fig. 13a) where the zone is attached; a
+* t_s: within +-30 % of the paper's (clumps, Fig. 13a; the paper gives the spheres' zone only
+  as 15-40 % thicker than the clumps' at R_n >= 0.5, so for spheres this is the lenient side)
+  where the zone is attached; a
   specimen sliding on the wall as a block (zone_state "sliding") counts as t_s <= 1 d50;
   the zone attached to the wall at every R_n >= 0.5;
 * A: the slope a of the linear law A = a R_n fitted as ``dembc fit`` does (R_n < 0.75,
