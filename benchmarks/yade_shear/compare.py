@@ -15,7 +15,8 @@ and the issue's tolerance, and, with ``--rows N``, the first N history rows side
 
 Exit status: 0 all checked measures within tolerance (phi +-2 deg, B +-0.05, t_s +-2 d50);
 1 some outside; 2 bad input; 3 a checked measure is missing (the YADE run stopped before
-the residual window, or only one code resolves t_s).
+the residual window, or only one code resolves t_s; both sliding on the wall as a block,
+zone_state "sliding", counts as agreement).
 """
 from __future__ import annotations
 
@@ -130,8 +131,13 @@ def table(dem: dict, yade: dict) -> tuple[list[str], int]:
     outside = missing = False
     for key, label, tol, scale in MEASURES:
         a, b = dem.get(key), yade.get(key)
-        if key == "t_s_d50" and a is None and b is None:    # both zones detached or unbounded
-            key, label = "t_s_min_d50", "t_s lower bound [d50]"
+        if key == "t_s_d50" and a is None and b is None:
+            za, zb = dem.get("zone_state"), yade.get("zone_state")
+            if za == zb == "sliding":      # both slide on the wall as a block: no zone in either
+                lines.append(f"| t_s [d50] | sliding | sliding | – | +-{tol:g} | yes (both "
+                             f"slide, B >= 0.95) |")
+                continue
+            key, label = "t_s_min_d50", "t_s lower bound [d50]"   # detached or unbounded
             a, b = dem.get(key), yade.get(key)
         if tol is None and a is None and b is None:
             continue
