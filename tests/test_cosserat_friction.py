@@ -262,3 +262,94 @@ def test_cli_phi_w_bad_input(tmp_path, capsys):
     assert len(err) == 1 and "--phi-w" in err[0]
     assert "phi_w_deg" not in LayerCase(rn=0.3).to_dict()          # earlier pipeline stamps match
     assert LayerCase(rn=0.3, phi_w_deg=18.0).to_dict()["phi_w_deg"] == 18.0
+
+
+# ---------------------------------------------------------------------- slip weakening
+def test_spring_slip_weakening_return_map():
+    """The cap falls as tau_res + (tau_max - tau_res) exp(-gamma/slip_soft), gamma the
+    committed accumulated frictional slip; both parameters or neither."""
+    f = WallFriction(k_w=100.0, tau_max=1.0, tau_res=0.4, slip_soft=0.05)
+    assert f.cap() == 1.0
+    assert f.trial(0.03) == 1.0 and f.gp == pytest.approx(0.02)        # slip at the peak cap
+    f.commit()
+    assert f.gamma_c == pytest.approx(0.02)
+    cap = 0.4 + 0.6 * math.exp(-0.02 / 0.05)
+    assert f.cap() == pytest.approx(cap, rel=1e-15)
+    assert f.trial(0.05) == pytest.approx(cap, rel=1e-15) and f.slip
+    f.commit()
+    assert f.gamma_c == pytest.approx(0.02 + (0.05 - 0.02 - cap / 100.0))
+    f.trial(-0.5)                                                   # reverse slip adds |dg_p|
+    f.commit()
+    assert f.gamma_c > 0.5
+    for bad in (dict(tau_res=0.4), dict(slip_soft=0.1), dict(tau_res=1.5, slip_soft=0.1),
+                dict(tau_res=0.4, slip_soft=0.0)):
+        with pytest.raises(ValueError):
+            WallFriction(k_w=100.0, tau_max=1.0, **bad)
+
+
+def test_resolve_wall_slip_weakening():
+    w = resolve_wall("kinematic", 0.3, phi_w_deg=20.0, phi_w_peak_deg=30.0, slip_soft=1e-4)
+    bc = w.bc()
+    assert bc.tan_phi_w_peak == pytest.approx(math.tan(math.radians(30.0))) and bc.slip_soft == 1e-4
+    assert w.to_dict()["phi_w_peak_deg"] == pytest.approx(30.0) and "weakens" in w.to_dict()["applied"]
+    w = resolve_wall("kinematic", 0.3, phi_w_deg=20.0, phi_w_peak_deg=15.0, slip_soft=1e-4)
+    assert w.tan_phi_w_peak is None and any("no slip weakening" in n for n in w.notes)
+    assert resolve_wall("kinematic", 1.0, phi_w_deg=20.0, phi_w_peak_deg=30.0,
+                        slip_soft=1e-4).bc().tan_phi_w_peak is None              # fixed wall
+    for kw in (dict(phi_w_peak_deg=30.0), dict(slip_soft=1e-4),
+               dict(phi_w_peak_deg=30.0, slip_soft=-1.0)):
+        with pytest.raises(ValueError):
+            resolve_wall("kinematic", 0.3, phi_w_deg=20.0, **kw)
+    with pytest.raises(ValueError, match="residual"):
+        resolve_wall("kinematic", 0.3, phi_w_peak_deg=30.0, slip_soft=1e-4)
+
+
+def test_frictional_wall_slip_weakening_homogeneous():
+    """Couple-free lid and wall (homogeneous elastic shear, tau = c_u (U - u_s)) on a wall whose
+    limit weakens from sigma_n tan 0.8 to sigma_n tan 0.5 over slip_soft = 0.2 l.  (1) Every
+    slipping step carries exactly the cap of the previous step's accumulated plastic slip
+    gamma = u_s - B U - tau/k_w (the explicit-in-gamma update, rel 1e-6).  (2) Against the
+    continuous law, tau = cap(gamma(U)) with gamma(U) = (1 - B) U - tau (1/c_u + 1/k_w)
+    solved exactly at each U: the error e_n = tau_n - tau(U_n) of the one-step lag obeys
+    e_n <= Lip (dgamma + e_n (1/c_u + 1/k_w)) with Lip = (tau_pk - tau_res)/slip_soft the
+    cap's largest slope and dgamma the largest step of gamma, so
+    e_n <= Lip dgamma / (1 - Lip (1/c_u + 1/k_w)), plus 1e-6 of the peak."""
+    from scipy.optimize import brentq
+
+    B, TAN_PK, S = 0.5, 0.8, 0.2
+    t_pk, t_res = SN * TAN_PK, SN * TAN
+    bc = WallBC(B, "free", tan_phi_w=TAN, tan_phi_w_peak=TAN_PK, slip_soft=S)
+    k_w = _k_w(bc)
+    c_u, c_w = kinematic_wall_coefficients(G, GC, H, L, couple_free=True)
+    U_star = stick_slip_transition(c_u, c_w, B=B, a=0.0, k_w=k_w, tau_max=t_pk)
+    lay = ShearLayer(_elastic(), bc, TopBC(1.0, "free", 0.0, "lid"),
+                     _elastic_cfg(U_star + 6 * S / (1 - B))).run()
+    h = lay.history
+    U, tau, uw = (np.asarray(v, float) for v in (h.U, h.tau, h.u_w))
+    gam = uw - B * U - tau / k_w
+    cap = lambda g: t_res + (t_pk - t_res) * math.exp(-g / S)               # noqa: E731
+    slip = [i for i, st in enumerate(h.wall_state) if st == "slip"]
+    assert len(slip) > 20 and slip[0] > 1
+    for i in slip[1:]:
+        assert tau[i] == pytest.approx(cap(max(gam[i - 1], 0.0)), rel=1e-6)
+    dg = np.max(np.diff(np.maximum(gam[[slip[0] - 1] + slip], 0.0)))   # from the last stick step
+    lip = (t_pk - t_res) / S
+    bound = lip * dg / (1.0 - lip * (1 / c_u + 1 / k_w)) + 1e-6 * t_pk
+    for i in slip:
+        tc = brentq(lambda t: t - cap((1 - B) * U[i] - t * (1 / c_u + 1 / k_w)), t_res, t_pk)
+        assert abs(tau[i] - tc) <= bound
+    assert tau[-1] == pytest.approx(t_res, rel=0.01)        # 6 e-folds: within 0.25 % of the drop
+    assert lay.wall_state()["R_top_x"] == pytest.approx(tau[-1], rel=1e-6)
+
+
+def test_cli_phi_w_slip_bad_input(tmp_path, capsys):
+    """--phi-w-slip must be >= 0 (in d50): one line, exit 2, nothing written; the field is
+    in every FE stamp (a pipeline's FE cases of before the weakening rerun on resume)."""
+    from bridge.cli import main
+    from bridge.fe import WALL_SOFTENING_SLIP_D50, LayerCase
+
+    rc = main(["layer", "--rn", "0.3", "--phi-w-slip", "-1", "--quiet", "-o", str(tmp_path / "o")])
+    assert rc == 2 and not (tmp_path / "o").exists()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--phi-w-slip" in err[0]
+    assert LayerCase(rn=0.3).to_dict()["phi_w_slip_d50"] == WALL_SOFTENING_SLIP_D50

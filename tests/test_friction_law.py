@@ -192,7 +192,8 @@ def test_fe_wall_limit_from_the_law_reaches_tau_sigma_n_tan_18(tmp_path):
     status, res, mode = run_layer_case(LayerCase(bc="kinematic", laws=laws, **FE), tmp_path / "k")
     assert status == "converged" and mode == "kinematic" and res["B"] == 0.0
     r = json.loads((tmp_path / "k" / "result.json").read_text())
-    assert r["laws"]["friction"] == {"phi_w_deg": pytest.approx(18.0, rel=1e-14), "from": "law"}
+    assert r["laws"]["friction"] == {"phi_w_deg": pytest.approx(18.0, rel=1e-14), "from": "law",
+                                     "phi_w_peak_deg": None, "slip_soft": None}
     assert r["wall_friction"]["tan_phi_w"] == pytest.approx(TAN18, rel=1e-14)
     h = r["history"]
     slip = [i for i, s in enumerate(h["wall_state"]) if s == "slip"]
@@ -203,7 +204,8 @@ def test_fe_wall_limit_from_the_law_reaches_tau_sigma_n_tan_18(tmp_path):
     # an explicit --phi-w wins over the law
     run_layer_case(LayerCase(bc="kinematic", laws=laws, phi_w_deg=25.0, **FE), tmp_path / "e")
     e = json.loads((tmp_path / "e" / "result.json").read_text())
-    assert e["laws"]["friction"] == {"phi_w_deg": 25.0, "from": "--phi-w"}
+    assert e["laws"]["friction"] == {"phi_w_deg": 25.0, "from": "--phi-w",
+                                     "phi_w_peak_deg": None, "slip_soft": None}
     assert e["wall_friction"]["tan_phi_w"] == pytest.approx(math.tan(math.radians(25.0)))
 
 
@@ -242,9 +244,14 @@ def test_pipeline_fe_stage_applies_the_fitted_friction_law(tmp_path):
     for rn in (0.5, 0.25):
         r = json.loads((out / "fe" / f"spheres_rn{rn:g}_kinematic" / "result.json").read_text())
         phi = laws.phi_w_deg(rn)
+        # and the peak law's value weakening to it over the default 0.15 d50 of wall slip
+        peak = math.degrees(math.atan(laws.law("phi_w_peak")(rn)))
         assert r["laws"]["friction"] == {"phi_w_deg": pytest.approx(phi, rel=1e-14),
-                                         "from": "law"}
+                                         "from": "law", "phi_w_peak_deg": pytest.approx(peak),
+                                         "slip_soft": pytest.approx(0.15 * 0.5e-3)}
         assert r["wall_friction"]["tan_phi_w"] == pytest.approx(math.tan(math.radians(phi)))
+        assert r["wall_friction"]["phi_w_peak_deg"] == pytest.approx(peak)
     f = json.loads((out / "fe" / "spheres_rn1_fixed" / "result.json").read_text())
-    assert f["laws"]["friction"] == {"phi_w_deg": None, "from": "fixed wall"}
+    assert f["laws"]["friction"] == {"phi_w_deg": None, "from": "fixed wall",
+                                     "phi_w_peak_deg": None, "slip_soft": None}
     assert "wall_friction" not in f

@@ -13,7 +13,10 @@ The wall friction limit (docs/cosserat.md §5.1): an explicit ``LayerCase.phi_w_
 otherwise, in the kinematic and static modes (:data:`FRICTION_MODES`), the laws' residual
 friction law ``phi_w`` gives phi_w = law(R_n) when the laws have one (refused like A, B, C
 when not usable); without one the wall has no limit.  result.json's ``laws.friction`` says
-which (docs/bridge.md, "The wall friction laws").
+which (docs/bridge.md, "The wall friction laws").  With the law's limit and a peak law
+``phi_w_peak``, the limit weakens from phi_w_peak(R_n) to phi_w(R_n) with the accumulated
+frictional wall slip, e-folding length ``LayerCase.phi_w_slip_d50`` d50 (default
+:data:`WALL_SOFTENING_SLIP_D50`; 0: no weakening, the residual limit from the start).
 """
 from __future__ import annotations
 
@@ -26,7 +29,7 @@ from dembc_common.validate import ConfigError
 __all__ = ["LayerCase", "run_layer_case", "load_material", "material_source", "laws_values",
            "UnusableLawError",
            "MODE_LAWS", "FRICTION_MODES", "FRICTION_LAW", "WALL_IMPERFECTION_GAMMA_P",
-           "WALL_IMPERFECTION_D50", "PAPER_LAWS_SOURCE"]
+           "WALL_IMPERFECTION_D50", "PAPER_LAWS_SOURCE", "WALL_SOFTENING_SLIP_D50"]
 
 #: Fixed wall mode: a pre-softened wall zone (initial plastic shear strain gamma_p0 over the
 #: lowest 4 d50) puts the shear band at the wall as in the DEM; without it the band forms at
@@ -43,6 +46,13 @@ MODE_LAWS = {"kinematic": ("A", "B"), "static": ("B", "C"), "fixed": ()}
 #: and the law that gives it when the case sets none: the residual wall friction.
 FRICTION_MODES = ("kinematic", "static")
 FRICTION_LAW = "phi_w"
+FRICTION_PEAK_LAW = "phi_w_peak"
+#: The frictional wall slip [d50] over which the limit falls by 1/e from the peak to the
+#: residual wall friction: fitted to the DEM's bottom-wall friction after its peak,
+#: tan phi(u) = t_r + (t_p - t_r) exp(-B (u - u_peak)/s_c), on the quick box (spheres, seed 1,
+#: 2026-12-18): s_c = 0.10, 0.15, 0.24, 0.18 d50 at R_n = 0.5, 0.25, 0.1, 0.01
+#: (benchmarks/RESULTS.md, "FE against DEM on the quick box").
+WALL_SOFTENING_SLIP_D50 = 0.15
 
 
 class UnusableLawError(ValueError):
@@ -84,6 +94,7 @@ class LayerCase:
     couple_sign: float = -1.0
     allow_unusable: bool = False        #: apply laws whose fit verdict is "not usable"
     phi_w_deg: float | None = None      #: wall friction limit [deg] (None: none)
+    phi_w_slip_d50: float = WALL_SOFTENING_SLIP_D50  #: slip weakening of the law's limit [d50]; 0: none
 
     def __post_init__(self):
         def bad(msg):
@@ -113,6 +124,10 @@ class LayerCase:
                 isinstance(self.phi_w_deg, (int, float)) and math.isfinite(self.phi_w_deg)
                 and 0 <= self.phi_w_deg < 90):
             bad(f"--phi-w {self.phi_w_deg}: the wall friction angle must be in [0, 90) deg")
+        if not (isinstance(self.phi_w_slip_d50, (int, float)) and math.isfinite(self.phi_w_slip_d50)
+                and self.phi_w_slip_d50 >= 0):
+            bad(f"--phi-w-slip {self.phi_w_slip_d50}: the softening slip must be >= 0 (in d50; "
+                "0: no weakening)")
 
     def to_dict(self) -> dict:
         """The fields; ``phi_w_deg`` only when set (earlier pipeline stamps still match)."""
@@ -169,6 +184,9 @@ def laws_values(path, rn: float, bc: str | None = None, *, allow_unusable: bool 
             raise FileNotFoundError(f"--laws {path!r}: no such file")
         laws, source = Laws.read(path), os.path.abspath(path)
     ev = laws.evaluate(rn)
+    peak = laws.law(FRICTION_PEAK_LAW)
+    ev["phi_w_peak_deg"] = (None if peak is None or ev.get("phi_w_deg") is None
+                            else math.degrees(math.atan(peak(rn))))
     in_range = ev.get("regime") != "interface" or bool(laws.in_range(rn))
     if bc is not None:
         if bc not in MODE_LAWS:
@@ -177,6 +195,8 @@ def laws_values(path, rn: float, bc: str | None = None, *, allow_unusable: bool 
         applied = MODE_LAWS[mode]
         if friction and mode in FRICTION_MODES and laws.law(FRICTION_LAW) is not None:
             applied = (*applied, FRICTION_LAW)
+            if peak is not None:
+                applied = (*applied, FRICTION_PEAK_LAW)
         bad = {law.quantity: law.problems for law in laws.unusable(applied)}
         if bad and not allow_unusable:
             raise UnusableLawError(os.fspath(path), bad)
@@ -190,17 +210,24 @@ def laws_values(path, rn: float, bc: str | None = None, *, allow_unusable: bool 
     return ev, source, float(laws.Rn_crit), in_range
 
 
-def _friction_limit(case: LayerCase, ev: dict) -> dict:
-    """The wall friction limit of the case: ``{"phi_w_deg", "from"}`` with "from" one of
-    "--phi-w" (the case's own, wins), "law" (the laws' phi_w at R_n, kinematic and static
-    modes), "none" (no law: no limit) or "fixed wall" (the mode applies no limit)."""
+def _friction_limit(case: LayerCase, ev: dict, d50: float) -> dict:
+    """The wall friction limit of the case: ``{"phi_w_deg", "from", "phi_w_peak_deg",
+    "slip_soft"}`` with "from" one of "--phi-w" (the case's own, wins; constant), "law" (the
+    laws' phi_w at R_n, kinematic and static modes; weakening from the peak law's value over
+    ``slip_soft`` [m] = phi_w_slip_d50 d50 when the laws have ``phi_w_peak`` and the slip is
+    > 0), "none" (no law: no limit) or "fixed wall" (the mode applies no limit)."""
+    none = {"phi_w_peak_deg": None, "slip_soft": None}
     if case.phi_w_deg is not None:
-        return {"phi_w_deg": float(case.phi_w_deg), "from": "--phi-w"}
+        return {"phi_w_deg": float(case.phi_w_deg), "from": "--phi-w", **none}
     if case.bc not in FRICTION_MODES or ev["regime"] == "fully_rough":
-        return {"phi_w_deg": None, "from": "fixed wall"}
+        return {"phi_w_deg": None, "from": "fixed wall", **none}
     if ev.get("phi_w_deg") is None:
-        return {"phi_w_deg": None, "from": "none"}
-    return {"phi_w_deg": float(ev["phi_w_deg"]), "from": "law"}
+        return {"phi_w_deg": None, "from": "none", **none}
+    out = {"phi_w_deg": float(ev["phi_w_deg"]), "from": "law", **none}
+    if ev.get("phi_w_peak_deg") is not None and case.phi_w_slip_d50 > 0:
+        out.update(phi_w_peak_deg=float(ev["phi_w_peak_deg"]),
+                   slip_soft=float(case.phi_w_slip_d50) * d50)
+    return out
 
 
 def _progress(case: LayerCase, mode: str):
@@ -238,10 +265,12 @@ def run_layer_case(case: LayerCase, out, *, progress: bool = False, note=None):
     ev, source, rn_crit, in_range = laws_values(case.laws, case.rn, case.bc,
                                                 allow_unusable=case.allow_unusable, note=note,
                                                 friction=case.phi_w_deg is None)
-    friction = _friction_limit(case, ev)
+    friction = _friction_limit(case, ev, mat.d50)
     wall = resolve_wall(case.bc, case.rn, A=ev["A"], B=ev["B"], C=ev["C"], regime=ev["regime"],
                         d50=mat.d50, Rn_crit=rn_crit, couple_sign=case.couple_sign,
-                        phi_w_deg=friction["phi_w_deg"])
+                        phi_w_deg=friction["phi_w_deg"],
+                        phi_w_peak_deg=friction["phi_w_peak_deg"],
+                        slip_soft=friction["slip_soft"])
     for text in wall.notes:
         note(text)
     if not in_range:

@@ -27,6 +27,10 @@ class WallBC:
     U`` by a stiff spring ``k_w = k_w_rel * G / H`` with a Coulomb cap (:mod:`.wall_friction`);
     ``omega="fixed"`` then means ``omega_w = omega_slip_coef * u_w`` with the actual slip
     (default ``omega_coef / ux_coef``, rad/m of slip).
+
+    ``tan_phi_w_peak`` and ``slip_soft`` [m] (both or neither): slip weakening of the limit,
+    from ``sigma_n tan_phi_w_peak`` down to ``sigma_n tan_phi_w`` with the accumulated
+    frictional slip, e-folding length ``slip_soft`` (:class:`~.wall_friction.WallFriction`).
     """
 
     ux_coef: float = 0.0
@@ -36,6 +40,8 @@ class WallBC:
     tan_phi_w: float | None = None
     omega_slip_coef: float | None = None
     k_w_rel: float = K_W_REL
+    tan_phi_w_peak: float | None = None
+    slip_soft: float | None = None
 
     def __post_init__(self):
         if self.omega not in ("fixed", "free", "static"):
@@ -45,6 +51,16 @@ class WallBC:
                 raise ValueError(f"WallBC {n}={getattr(self, n)} is not finite")
         if self.tan_phi_w is not None and not (math.isfinite(self.tan_phi_w) and self.tan_phi_w >= 0):
             raise ValueError(f"WallBC tan_phi_w={self.tan_phi_w} must be finite and >= 0")
+        if (self.tan_phi_w_peak is None) != (self.slip_soft is None):
+            raise ValueError("WallBC slip weakening needs both tan_phi_w_peak and slip_soft")
+        if self.tan_phi_w_peak is not None:
+            if self.tan_phi_w is None:
+                raise ValueError("WallBC tan_phi_w_peak needs the residual limit tan_phi_w")
+            if not (math.isfinite(self.tan_phi_w_peak) and self.tan_phi_w_peak >= self.tan_phi_w):
+                raise ValueError(f"WallBC tan_phi_w_peak={self.tan_phi_w_peak} must be finite "
+                                 f"and >= tan_phi_w={self.tan_phi_w}")
+            if not (math.isfinite(self.slip_soft) and self.slip_soft > 0):
+                raise ValueError(f"WallBC slip_soft={self.slip_soft} must be > 0 [m]")
         if not (math.isfinite(self.k_w_rel) and self.k_w_rel > 0):
             raise ValueError(f"WallBC k_w_rel={self.k_w_rel} must be > 0 (k_w H / G)")
 

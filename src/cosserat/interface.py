@@ -113,6 +113,8 @@ class WallCondition:
     Rn_min: float = 0.01
     notes: tuple = field(default_factory=tuple)
     tan_phi_w: float | None = None
+    tan_phi_w_peak: float | None = None   #: slip weakening from this peak (None: constant cap)
+    slip_soft: float | None = None        #: slip weakening: e-folding frictional slip [m]
 
     @property
     def c_prime(self) -> float:
@@ -128,8 +130,10 @@ class WallCondition:
         if self.mode == "kinematic":
             return WallBC(ux_coef=self.B, omega="fixed", omega_coef=self.A * self.B / self.d50,
                           tan_phi_w=self.tan_phi_w,
-                          omega_slip_coef=None if self.tan_phi_w is None else self.A / self.d50)
-        return WallBC(ux_coef=self.B, omega="static", c_prime=self.c_prime, tan_phi_w=self.tan_phi_w)
+                          omega_slip_coef=None if self.tan_phi_w is None else self.A / self.d50,
+                          tan_phi_w_peak=self.tan_phi_w_peak, slip_soft=self.slip_soft)
+        return WallBC(ux_coef=self.B, omega="static", c_prime=self.c_prime, tan_phi_w=self.tan_phi_w,
+                      tan_phi_w_peak=self.tan_phi_w_peak, slip_soft=self.slip_soft)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -146,6 +150,10 @@ class WallCondition:
                              if self.mode == "kinematic" else
                              " while |tau| < sigma_n tan_phi_w (stick); slip with |tau| = "
                              "sigma_n tan_phi_w at the limit")
+        if self.tan_phi_w_peak is not None:
+            d["phi_w_peak_deg"] = math.degrees(math.atan(self.tan_phi_w_peak))
+            d["applied"] += ("; the limit weakens from sigma_n tan_phi_w_peak to sigma_n "
+                             "tan_phi_w with the accumulated slip (e-folding slip_soft)")
         d["sign_convention"] = SIGN_CONVENTION
         return d
 
@@ -154,7 +162,8 @@ def resolve_wall(bc: str, Rn: float, *, A: float | None = None, B: float | None 
                  C: float | None = None, laws: WallLaws | None = None, regime: str | None = None,
                  d50: float = 0.5e-3, Rn_crit: float = 0.75, couple_sign: float = -1.0,
                  Rn_min: float = 0.01, tan_phi_w: float | None = None,
-                 phi_w_deg: float | None = None) -> WallCondition:
+                 phi_w_deg: float | None = None, phi_w_peak_deg: float | None = None,
+                 slip_soft: float | None = None) -> WallCondition:
     """Resolve the wall mode and check the law values.
 
     Give the law values either as numbers (``A``, ``B``, ``C``, optionally ``regime``) or as a
@@ -162,6 +171,9 @@ def resolve_wall(bc: str, Rn: float, *, A: float | None = None, B: float | None 
     ``regime == "fully_rough"``) gives the ``fixed`` mode whatever ``bc`` asks for.
     The wall friction limit comes from ``tan_phi_w`` or ``phi_w_deg`` (not both), else from
     ``laws.tan_phi_w``; it is not applied in the ``fixed`` mode (a note says so).
+    ``phi_w_peak_deg`` with ``slip_soft`` [m] (both or neither, and only with a limit): the
+    limit weakens from the peak to phi_w with the accumulated frictional slip (a peak below
+    phi_w: no weakening, a note says so).
     Raises ``ValueError`` with one clear line for invalid input (R_n < 0, B outside [0, 1],
     A < 0, C <= 0, tan phi_w < 0 or phi_w outside [0, 90) deg, unknown mode).
     """
@@ -202,12 +214,27 @@ def resolve_wall(bc: str, Rn: float, *, A: float | None = None, B: float | None 
             notes.append(f"R_n = {Rn:g} < R_min = {Rn_min:g}: couple-free static wall (d50/C -> 0)")
     if not (d50 > 0 and math.isfinite(d50)):
         raise ValueError(f"d50={d50} must be a positive length [m]")
+    tan_peak = None
+    if (phi_w_peak_deg is None) != (slip_soft is None):
+        raise ValueError("slip weakening of the wall friction needs both the peak angle "
+                         "phi_w_peak and the softening slip")
+    if phi_w_peak_deg is not None:
+        if tan_phi_w is None:
+            raise ValueError("a peak wall friction (slip weakening) needs the residual limit phi_w")
+        if not (isinstance(slip_soft, (int, float)) and math.isfinite(slip_soft) and slip_soft > 0):
+            raise ValueError(f"softening slip {slip_soft!r} must be a length > 0 [m]")
+        tan_peak = _friction_limit(None, phi_w_peak_deg)
+        if tan_peak < tan_phi_w:
+            notes.append(f"peak wall friction {phi_w_peak_deg:.2f} deg below the residual "
+                         f"{math.degrees(math.atan(tan_phi_w)):.2f} deg: no slip weakening")
+            tan_peak = None
     if mode == "fixed" and tan_phi_w is not None:
         notes.append("the wall friction limit is not applied in the fixed mode (u = v = omega = 0)")
-        tan_phi_w = None
+        tan_phi_w = tan_peak = None
     return WallCondition(mode=mode, requested=bc, Rn=Rn, A=A, B=B, C=C, d50=float(d50),
                          regime=regime, couple_sign=float(couple_sign), Rn_min=float(Rn_min),
-                         notes=tuple(notes), tan_phi_w=tan_phi_w)
+                         notes=tuple(notes), tan_phi_w=tan_phi_w, tan_phi_w_peak=tan_peak,
+                         slip_soft=float(slip_soft) if tan_peak is not None else None)
 
 
 def _friction_limit(tan_phi_w, phi_w_deg) -> float | None:

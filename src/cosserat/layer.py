@@ -123,8 +123,11 @@ class ShearLayer:
         self.fric = None
         if wall.limited:
             sn = config.sigma_n if top.uy == "lid" else 0.0
+            soft = wall.tan_phi_w_peak is not None
             self.fric = WallFriction(k_w=wall.k_w_rel * material.G / self.H,
-                                     tau_max=sn * wall.tan_phi_w)
+                                     tau_max=sn * (wall.tan_phi_w_peak if soft else wall.tan_phi_w),
+                                     tau_res=sn * wall.tan_phi_w if soft else None,
+                                     slip_soft=wall.slip_soft if soft else None)
         self._init_state()
 
     def _build_mesh(self) -> None:

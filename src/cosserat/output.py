@@ -161,7 +161,14 @@ def wall_friction(layer, hist: dict, snaps) -> dict | None:
                    "plastic interface spring; docs/cosserat.md 5.1)",
             "n_slip": int(sum(st == "slip" for st in hist["wall_state"])),
             "first_slip_U": next((float(u) for u, st in zip(U, hist["wall_state"]) if st == "slip"), None),
-            "plastic_slip": fric.gp_c, "saved": saved}
+            "plastic_slip": fric.gp_c, "saved": saved,
+            **({} if fric.tau_res is None else {
+                "tan_phi_w_peak": wall.tan_phi_w_peak,
+                "phi_w_peak_deg": math.degrees(math.atan(wall.tan_phi_w_peak)),
+                "slip_soft": fric.slip_soft, "tau_res": fric.tau_res,
+                "accumulated_slip": fric.gamma_c, "cap_end": fric.cap(),
+                "weakening": "|tau| <= tau_res + (tau_max - tau_res) exp(-gamma/slip_soft), "
+                             "gamma = accumulated frictional slip (docs/cosserat.md 5.1)"})}
 
 
 def _clean(v):

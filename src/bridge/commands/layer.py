@@ -58,6 +58,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--phi-w", type=float, default=None, metavar="DEG",
                         help="wall friction angle: Coulomb limit |tau| <= sigma_n tan(phi_w) at the "
                              "wall (kinematic and static modes; default: no limit)")
+    parser.add_argument("--phi-w-slip", type=float, default=None, metavar="N_D50",
+                        help="slip weakening of the laws' wall friction limit: from the peak law "
+                             "phi_w_peak(R_n) to phi_w(R_n), e-folding frictional slip in d50 "
+                             "(default 0.15, measured on the quick box DEM; 0: the residual "
+                             "limit from the start)")
     parser.add_argument("--allow-unusable-laws", action="store_true",
                         help="apply laws whose fit verdict is 'not usable' (default: refused)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -71,7 +76,8 @@ def case_from_args(args):
                      height=args.height, u_max=args.u_max, sigma_n=args.sigma_n, h=args.h,
                      save_every=args.save_every or 0.0, wall_imperfection=args.wall_imperfection,
                      couple_sign=args.couple_sign, allow_unusable=args.allow_unusable_laws,
-                     phi_w_deg=args.phi_w)
+                     phi_w_deg=args.phi_w,
+                     **({} if args.phi_w_slip is None else {"phi_w_slip_d50": args.phi_w_slip}))
 
 
 def run(args) -> int:

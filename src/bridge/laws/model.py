@@ -116,7 +116,8 @@ def _check_Rn(Rn) -> float:
 class Laws:
     """A(R_n), B(R_n), C(R_n), the fully rough threshold and where they came from; optionally
     the wall friction laws tan phi_w,res(R_n) (``phi_w``, the FE's wall limit) and
-    tan phi_w,peak(R_n) (``phi_w_peak``, for comparison only).  None: no friction law."""
+    tan phi_w,peak(R_n) (``phi_w_peak``: the peak of the FE's slip-weakening limit, bridge.fe).
+    None: no friction law."""
     A: Law
     B: Law
     C: Law
