@@ -78,14 +78,21 @@ def test_fit_fe_report_from_run_folders_then_a_rerun_touches_nothing(tmp_path):
     assert k["wall_mode"] == "kinematic" and k["status"] == "converged"
     assert k["A"] == pytest.approx(0.45, rel=1e-9) and k["B"] == pytest.approx(0.35, rel=1e-9)
     # the fitted wall friction caps the wall stress: the wall follows u_w = B U until it slips
-    # at tau = sigma_n tan(phi_w), then runs ahead of B U (docs/cosserat.md 5.1)
+    # at the cap, then runs ahead of B U; the cap weakens from sigma_n tan(phi_w,peak) to
+    # sigma_n tan(phi_w) with the accumulated slip (docs/cosserat.md 5.1)
     fr, wf = k["laws"]["friction"], k["wall_friction"]
     assert fr["from"] == "law" and wf["tan_phi_w"] == pytest.approx(
         math.tan(math.radians(fr["phi_w_deg"])), rel=1e-12)
+    assert wf["tan_phi_w_peak"] == pytest.approx(math.tan(math.radians(fr["phi_w_peak_deg"])),
+                                                 rel=1e-12)
     assert wf["first_slip_U"] > 0 and k["implied"]["B"] > 0.35        # slipped ahead of B U
     for st in wf["saved"]:
-        if st["state"] == "slip":                                      # at the limit: 1e-6
-            assert st["tau_over_sigma_n"] == pytest.approx(wf["tan_phi_w"], rel=1e-6)
+        if st["state"] == "slip":                                      # at the cap: 1e-6
+            assert (wf["tan_phi_w"] * (1 - 1e-6) <= st["tau_over_sigma_n"]
+                    <= wf["tan_phi_w_peak"] * (1 + 1e-6))
+    t_r, t_p, sn = wf["tan_phi_w"], wf["tan_phi_w_peak"], wf["tau_res"] / wf["tan_phi_w"]
+    assert wf["cap_end"] == pytest.approx(
+        sn * (t_r + (t_p - t_r) * math.exp(-wf["accumulated_slip"] / wf["slip_soft"])), rel=1e-12)
     assert k["implied"]["A"] == pytest.approx(0.45, rel=1e-9)          # omega_w = A u_w/d50
     assert k["parameters"]["H"] == 4e-3 and k["parameters"]["U_max"] == 6e-4
     assert k["laws"]["source"] == os.path.abspath(out / "laws_spheres.json")
