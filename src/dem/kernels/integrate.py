@@ -33,6 +33,66 @@ def _damp(a, v, dt, alpha):
 
 
 @njit(**JIT, inline="always")
+def _take_load(f_buf, t_buf, k):
+    """Member k's force and torque summed over the chunk buffers, which are zeroed."""
+    fx = 0.0
+    fy = 0.0
+    fz = 0.0
+    tx = 0.0
+    ty = 0.0
+    tz = 0.0
+    for c in range(f_buf.shape[0]):
+        fx += f_buf[c, k, 0]
+        fy += f_buf[c, k, 1]
+        fz += f_buf[c, k, 2]
+        tx += t_buf[c, k, 0]
+        ty += t_buf[c, k, 1]
+        tz += t_buf[c, k, 2]
+        f_buf[c, k, 0] = 0.0
+        f_buf[c, k, 1] = 0.0
+        f_buf[c, k, 2] = 0.0
+        t_buf[c, k, 0] = 0.0
+        t_buf[c, k, 1] = 0.0
+        t_buf[c, k, 2] = 0.0
+    return fx, fy, fz, tx, ty, tz
+
+
+@njit(**JIT, inline="always")
+def _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, m, kinematic, gravity, dt, damping,
+               mass_scale, period, vmax):
+    """Body b's damped leapfrog translation (a kinematic body keeps its velocity); updates x
+    (wrapped), v, the unwrapped displacement u and the runaway flag; returns v^{n+1/2}."""
+    inv = 0.0 if kinematic else 1.0 / (m * mass_scale)
+    if kinematic:  # prescribed motion: velocities are kept
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+    else:
+        ax = (Fx + m * gravity[0]) * inv
+        ay = (Fy + m * gravity[1]) * inv
+        az = (Fz + m * gravity[2]) * inv
+    if damping > 0.0 and not kinematic:
+        ax = _damp(ax, bv[b, 0], dt, damping)
+        ay = _damp(ay, bv[b, 1], dt, damping)
+        az = _damp(az, bv[b, 2], dt, damping)
+    vx = bv[b, 0] + dt * ax
+    vy = bv[b, 1] + dt * ay
+    vz = bv[b, 2] + dt * az
+    bv[b, 0] = vx
+    bv[b, 1] = vy
+    bv[b, 2] = vz
+    bu[b, 0] += dt * vx  # unwrapped displacement (periodic directions)
+    bu[b, 1] += dt * vy
+    bu[b, 2] += dt * vz
+    bx[b, 0] = wrap(bx[b, 0] + dt * vx, period[0])
+    bx[b, 1] = wrap(bx[b, 1] + dt * vy, period[1])
+    bx[b, 2] = wrap(bx[b, 2] + dt * vz, period[2])
+    if not (vx * vx + vy * vy + vz * vz <= vmax * vmax):  # also catches NaN
+        bbad[b] = 1
+    return vx, vy, vz
+
+
+@njit(**JIT, inline="always")
 def _spin_sphere(qw, qx, qy, qz, wx, wy, wz, dt):
     """q <- dq(w dt) q: rotation by |w| dt about w, dq = (cos(a/2), sin(a/2) w/|w|)."""
     w2 = wx * wx + wy * wy + wz * wz
@@ -52,98 +112,62 @@ def _spin_sphere(qw, qx, qy, qz, wx, wy, wz, dt):
     return qw, qx, qy, qz
 
 
+@njit(**JIT, inline="always")
+def _rotate_sphere(bw, bq, bI, b, Tx, Ty, Tz, kinematic, dt, damping, mass_scale):
+    """A spherical body's damped spin update dw = T/(I s) and its orientation; returns
+    (w^{n+1/2}, q^{n+1}) (a kinematic body keeps its spin)."""
+    iI = 0.0 if kinematic else 1.0 / (bI[b, 0] * mass_scale)
+    aax = Tx * iI
+    aay = Ty * iI
+    aaz = Tz * iI
+    if damping > 0.0 and not kinematic:
+        aax = _damp(aax, bw[b, 0], dt, damping)
+        aay = _damp(aay, bw[b, 1], dt, damping)
+        aaz = _damp(aaz, bw[b, 2], dt, damping)
+    wx = bw[b, 0] + dt * aax
+    wy = bw[b, 1] + dt * aay
+    wz = bw[b, 2] + dt * aaz
+    qw, qx, qy, qz = _spin_sphere(bq[b, 0], bq[b, 1], bq[b, 2], bq[b, 3], wx, wy, wz, dt)
+    return wx, wy, wz, qw, qx, qy, qz
+
+
+@njit(**JIT, inline="always")
+def _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt):
+    bw[b, 0] = wx
+    bw[b, 1] = wy
+    bw[b, 2] = wz
+    bq[b, 0] = qw
+    bq[b, 1] = qx
+    bq[b, 2] = qy
+    bq[b, 3] = qz
+    btheta[b, 0] += dt * wx
+    btheta[b, 1] += dt * wy
+    btheta[b, 2] += dt * wz
+
+
 @njit(**JIT_PAR)
 def integrate_spheres(bx, bv, bq, bw, bm, bI, bflag, btheta, bu, bF, bT, mx0,
                       f_buf, t_buf, gravity, dt, damping, mass_scale, period,
                       bdisp2, bbad, vmax):
     """:func:`integrate_bodies` for spheres only (the member arrays are the body arrays):
     sum the chunk loads (and zero the buffers), integrate, write bF/bT, bdisp2 and bbad."""
-    nb = bx.shape[0]
-    nchunk = f_buf.shape[0]
-    for b in prange(nb):
-        Fx = 0.0
-        Fy = 0.0
-        Fz = 0.0
-        Tx = 0.0
-        Ty = 0.0
-        Tz = 0.0
-        for c in range(nchunk):
-            Fx += f_buf[c, b, 0]
-            Fy += f_buf[c, b, 1]
-            Fz += f_buf[c, b, 2]
-            Tx += t_buf[c, b, 0]
-            Ty += t_buf[c, b, 1]
-            Tz += t_buf[c, b, 2]
-            f_buf[c, b, 0] = 0.0
-            f_buf[c, b, 1] = 0.0
-            f_buf[c, b, 2] = 0.0
-            t_buf[c, b, 0] = 0.0
-            t_buf[c, b, 1] = 0.0
-            t_buf[c, b, 2] = 0.0
+    for b in prange(bx.shape[0]):
+        Fx, Fy, Fz, Tx, Ty, Tz = _take_load(f_buf, t_buf, b)
         bF[b, 0] = Fx
         bF[b, 1] = Fy
         bF[b, 2] = Fz
         bT[b, 0] = Tx
         bT[b, 1] = Ty
         bT[b, 2] = Tz
-        if (bflag[b] & 2) != 0:  # kinematic: prescribed velocity and spin are kept
-            ax = 0.0
-            ay = 0.0
-            az = 0.0
-            aax = 0.0
-            aay = 0.0
-            aaz = 0.0
-        else:
-            m = bm[b]
-            inv = 1.0 / (m * mass_scale)
-            ax = (Fx + m * gravity[0]) * inv
-            ay = (Fy + m * gravity[1]) * inv
-            az = (Fz + m * gravity[2]) * inv
-            iI = 1.0 / (bI[b, 0] * mass_scale)
-            aax = Tx * iI
-            aay = Ty * iI
-            aaz = Tz * iI
-            if damping > 0.0:
-                ax = _damp(ax, bv[b, 0], dt, damping)
-                ay = _damp(ay, bv[b, 1], dt, damping)
-                az = _damp(az, bv[b, 2], dt, damping)
-                aax = _damp(aax, bw[b, 0], dt, damping)
-                aay = _damp(aay, bw[b, 1], dt, damping)
-                aaz = _damp(aaz, bw[b, 2], dt, damping)
-        vx = bv[b, 0] + dt * ax
-        vy = bv[b, 1] + dt * ay
-        vz = bv[b, 2] + dt * az
-        bv[b, 0] = vx
-        bv[b, 1] = vy
-        bv[b, 2] = vz
-        bu[b, 0] += dt * vx
-        bu[b, 1] += dt * vy
-        bu[b, 2] += dt * vz
-        px = wrap(bx[b, 0] + dt * vx, period[0])
-        py = wrap(bx[b, 1] + dt * vy, period[1])
-        pz = wrap(bx[b, 2] + dt * vz, period[2])
-        bx[b, 0] = px
-        bx[b, 1] = py
-        bx[b, 2] = pz
-        if not (vx * vx + vy * vy + vz * vz <= vmax * vmax):  # also catches NaN
-            bbad[b] = 1
-        wx = bw[b, 0] + dt * aax
-        wy = bw[b, 1] + dt * aay
-        wz = bw[b, 2] + dt * aaz
-        qw, qx, qy, qz = _spin_sphere(bq[b, 0], bq[b, 1], bq[b, 2], bq[b, 3], wx, wy, wz, dt)
-        bw[b, 0] = wx
-        bw[b, 1] = wy
-        bw[b, 2] = wz
-        bq[b, 0] = qw
-        bq[b, 1] = qx
-        bq[b, 2] = qy
-        bq[b, 3] = qz
-        btheta[b, 0] += dt * wx
-        btheta[b, 1] += dt * wy
-        btheta[b, 2] += dt * wz
-        ddx = min_image(px - mx0[b, 0], period[0])
-        ddy = min_image(py - mx0[b, 1], period[1])
-        ddz = min_image(pz - mx0[b, 2], period[2])
+        kinematic = (bflag[b] & 2) != 0
+        _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, bm[b], kinematic, gravity, dt, damping,
+                   mass_scale, period, vmax)
+        wx, wy, wz, qw, qx, qy, qz = _rotate_sphere(bw, bq, bI, b, Tx, Ty, Tz, kinematic, dt,
+                                                    damping, mass_scale)
+        _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt)
+        ddx = min_image(bx[b, 0] - mx0[b, 0], period[0])
+        ddy = min_image(bx[b, 1] - mx0[b, 1], period[1])
+        ddz = min_image(bx[b, 2] - mx0[b, 2], period[2])
         bdisp2[b] = ddx * ddx + ddy * ddy + ddz * ddz
 
 
@@ -162,9 +186,7 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bu, bF, 
     (largest squared member displacement since the last list build) and bbad[b]
     (1 if the body's velocity became non-finite or exceeded vmax).
     """
-    nb = bx.shape[0]
-    nchunk = f_buf.shape[0]
-    for b in prange(nb):
+    for b in prange(bx.shape[0]):
         Fx = 0.0
         Fy = 0.0
         Fz = 0.0
@@ -172,25 +194,7 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bu, bF, 
         Ty = 0.0
         Tz = 0.0
         for k in range(bfirst[b], bfirst[b + 1]):
-            fx = 0.0
-            fy = 0.0
-            fz = 0.0
-            tx = 0.0
-            ty = 0.0
-            tz = 0.0
-            for c in range(nchunk):
-                fx += f_buf[c, k, 0]
-                fy += f_buf[c, k, 1]
-                fz += f_buf[c, k, 2]
-                tx += t_buf[c, k, 0]
-                ty += t_buf[c, k, 1]
-                tz += t_buf[c, k, 2]
-                f_buf[c, k, 0] = 0.0
-                f_buf[c, k, 1] = 0.0
-                f_buf[c, k, 2] = 0.0
-                t_buf[c, k, 0] = 0.0
-                t_buf[c, k, 1] = 0.0
-                t_buf[c, k, 2] = 0.0
+            fx, fy, fz, tx, ty, tz = _take_load(f_buf, t_buf, k)
             ux, uy, uz = cross(mlev[k, 0], mlev[k, 1], mlev[k, 2], fx, fy, fz)
             Fx += fx
             Fy += fy
@@ -206,36 +210,8 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bu, bF, 
         bT[b, 2] = Tz
         flag = bflag[b]
         kinematic = (flag & 2) != 0
-        m = bm[b]
-        inv = 0.0 if kinematic else 1.0 / (m * mass_scale)
-        # translation
-        if kinematic:  # prescribed motion: velocities are kept
-            ax = 0.0
-            ay = 0.0
-            az = 0.0
-        else:
-            ax = (Fx + m * gravity[0]) * inv
-            ay = (Fy + m * gravity[1]) * inv
-            az = (Fz + m * gravity[2]) * inv
-        if damping > 0.0 and not kinematic:
-            ax = _damp(ax, bv[b, 0], dt, damping)
-            ay = _damp(ay, bv[b, 1], dt, damping)
-            az = _damp(az, bv[b, 2], dt, damping)
-        vx = bv[b, 0] + dt * ax
-        vy = bv[b, 1] + dt * ay
-        vz = bv[b, 2] + dt * az
-        bv[b, 0] = vx
-        bv[b, 1] = vy
-        bv[b, 2] = vz
-        bu[b, 0] += dt * vx  # unwrapped displacement (periodic directions)
-        bu[b, 1] += dt * vy
-        bu[b, 2] += dt * vz
-        bx[b, 0] = wrap(bx[b, 0] + dt * vx, period[0])
-        bx[b, 1] = wrap(bx[b, 1] + dt * vy, period[1])
-        bx[b, 2] = wrap(bx[b, 2] + dt * vz, period[2])
-        sp = vx * vx + vy * vy + vz * vz
-        if not (sp <= vmax * vmax):  # also catches NaN
-            bbad[b] = 1
+        vx, vy, vz = _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, bm[b], kinematic, gravity, dt,
+                                damping, mass_scale, period, vmax)
         qw = bq[b, 0]
         qx = bq[b, 1]
         qy = bq[b, 2]
@@ -282,28 +258,9 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bu, bF, 
                                             qy + 0.5 * dt * dy_, qz + 0.5 * dt * dz_)
             wx, wy, wz = quat_rotate(qw, qx, qy, qz, ox, oy, oz)
         else:
-            iI = 0.0 if kinematic else 1.0 / (bI[b, 0] * mass_scale)
-            aax = Tx * iI
-            aay = Ty * iI
-            aaz = Tz * iI
-            if damping > 0.0 and not kinematic:
-                aax = _damp(aax, bw[b, 0], dt, damping)
-                aay = _damp(aay, bw[b, 1], dt, damping)
-                aaz = _damp(aaz, bw[b, 2], dt, damping)
-            wx = bw[b, 0] + dt * aax
-            wy = bw[b, 1] + dt * aay
-            wz = bw[b, 2] + dt * aaz
-            qw, qx, qy, qz = _spin_sphere(qw, qx, qy, qz, wx, wy, wz, dt)
-        bw[b, 0] = wx
-        bw[b, 1] = wy
-        bw[b, 2] = wz
-        bq[b, 0] = qw
-        bq[b, 1] = qx
-        bq[b, 2] = qy
-        bq[b, 3] = qz
-        btheta[b, 0] += dt * wx
-        btheta[b, 1] += dt * wy
-        btheta[b, 2] += dt * wz
+            wx, wy, wz, qw, qx, qy, qz = _rotate_sphere(bw, bq, bI, b, Tx, Ty, Tz, kinematic, dt,
+                                                        damping, mass_scale)
+        _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt)
         # place members rigidly; track displacement since the last list build
         dmax = 0.0
         for k in range(bfirst[b], bfirst[b + 1]):
