@@ -37,6 +37,8 @@ import math
 import os
 import sys
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))   # acceptance_report
+
 PAPER_LENGTH = 0.1          #: the paper's box length [m] (P section 3)
 PHI_TOL_DEG = 3.0
 B_TOL = 0.1
@@ -77,7 +79,7 @@ def friction_keys(runs) -> tuple[str, str, str]:
     return "phi_peak_deg", "phi_res_deg", "phi_w = atan(T/N_top) (the paper's definition)"
 
 
-def checks(model: str, agg, runs) -> list[tuple[str, bool, str]]:
+def checks(model: str, agg, runs, ctx: "Context") -> list[tuple[str, bool, str]]:
     from bridge import reference as ref
     from bridge.laws import fit_laws
 
@@ -103,7 +105,7 @@ def checks(model: str, agg, runs) -> list[tuple[str, bool, str]]:
         if B is not None and Bp is not None:
             out.append((f"R_n {rn:g}: B within ±{B_TOL:g} of the paper's (clumps)",
                         abs(B - Bp) <= B_TOL, f"{B:.3f} vs {Bp:g}"))
-        states = sorted(g_states(g))
+        states = sorted(ctx.zone(g))
         ts, tp = _m(g, "t_s_d50"), ref.value("t_s_d50", rn, "clumps")
         if tp is not None:
             lo, hi = (1 - T_S_REL_TOL) * tp, (1 + T_S_REL_TOL) * tp
@@ -144,7 +146,7 @@ def checks(model: str, agg, runs) -> list[tuple[str, bool, str]]:
     return out
 
 
-def table(model: str, agg) -> str:
+def table(model: str, agg, ctx: "Context") -> str:
     from bridge import reference as ref
 
     rows = ["| R_n | seeds | φ_w peak / res [°] | bottom-wall φ peak / res [°] | Table 2 [°] "
@@ -171,19 +173,33 @@ def table(model: str, agg) -> str:
             f"| {pm('phi_bottom_peak_deg')} / {pm('phi_bottom_res_deg')} "
             f"| {p('phi_peak_deg')} / {p('phi_res_deg')} | {pm('N_bottom_over_N_top_res', '{:.2f}')} "
             f"| {pm('B', '{:.3f}')} / {p('B', 'clumps')} | {pm('t_s_d50')} / {p('t_s_d50', 'clumps')} "
-            f"| {'/'.join(sorted(g_states(g)))} "
+            f"| {'/'.join(sorted(ctx.zone(g)))} "
             f"| {pm('A', '{:.3g}')} / {p('A')} | {pm('C', '{:.3g}')} / {p('C')} "
             f"| {pm('eps_v_paper_res', '{:.2f}', 100.0)} / {'–' if ev is None else f'{100 * ev:g}'} "
-            f"| {_f(_E0.get((model, rn)), '{:.3f}')} |")
+            f"| {_f(ctx.e0.get((model, rn)), '{:.3f}')} |")
     return "\n".join(rows)
 
 
-_STATES: dict = {}      #: (model, R_n) -> the zone states of its runs
-_E0: dict = {}          #: (model, R_n) -> the mean e0 of its runs
+class Context:
+    """What the aggregate does not carry: per (model, R_n) the zone states of the runs and
+    their mean e0 (a config value).  (A plain class: the tests load this script without
+    registering it as a module, which a dataclass needs.)"""
 
+    def __init__(self, states: dict, e0: dict):
+        self.states, self.e0 = states, e0
 
-def g_states(g) -> set:
-    return _STATES.get((g.model, g.Rn), set())
+    @classmethod
+    def of(cls, runs) -> "Context":
+        states: dict = {}
+        e0: dict = {}
+        for s in runs:
+            st = s.results.extra.get("zone_state")
+            states.setdefault((s.model, s.Rn), set()).add(str(st) if st is not None else "?")
+            e0.setdefault((s.model, s.Rn), []).append(float(s.config.e0))
+        return cls(states, {k: sum(v) / len(v) for k, v in e0.items()})
+
+    def zone(self, g) -> set:
+        return self.states.get((g.model, g.Rn), set())
 
 
 def main(argv=None) -> int:
@@ -200,31 +216,12 @@ def main(argv=None) -> int:
     if not runs:
         print(f"box_acceptance: {a.sweep}: no finished runs (stats.json)", file=sys.stderr)
         return 2
-    e0: dict = {}
-    for s in runs:
-        st = s.results.extra.get("zone_state")
-        _STATES.setdefault((s.model, s.Rn), set()).add(str(st) if st is not None else "?")
-        e0.setdefault((s.model, s.Rn), []).append(float(s.config.e0))
-    _E0.update({k: sum(v) / len(v) for k, v in e0.items()})
-    ok_all, report = True, {}
-    for model in sorted({s.model for s in runs}):
-        print(f"## {model}\n")
-        print(table(model, agg))
-        print()
-        cs = checks(model, agg, runs)
-        report[model] = [{"check": n, "pass": bool(p), "measured": m} for n, p, m in cs]
-        for n, p, m in cs:
-            ok_all &= p
-            print(f"  {'PASS' if p else 'FAIL'}  {n}: {m}")
-        print()
-    if a.json:
-        from dembc_common.files import atomic_write_json
+    from acceptance_report import report
 
-        atomic_write_json(a.json, {"sweep": os.path.abspath(a.sweep), "checks": report,
-                                   "all_pass": bool(ok_all)})
-    print("all checks pass" if ok_all else "some checks FAIL")
-    return 0 if ok_all else 1
-
+    ctx = Context.of(runs)
+    models = sorted({s.model for s in runs})
+    return report(a.sweep, [(m, table(m, agg, ctx), checks(m, agg, runs, ctx)) for m in models],
+                  a.json, heading=True)
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -35,6 +35,8 @@ import math
 import os
 import sys
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))   # acceptance_report
+
 ORDER = (0.01, 0.1, 0.25, 0.5, 1.0)
 
 
@@ -169,24 +171,10 @@ def main(argv=None) -> int:
     if not data:
         print(f"shear_acceptance: {a.sweep}: no finished runs (stats.json)", file=sys.stderr)
         return 2
-    ok_all, report = True, {}
-    for model in sorted(data):
-        print(table(model, data[model]))
-        print()
-        cs = checks(data[model])
-        report[model] = [{"check": n, "pass": bool(p), "measured": m} for n, p, m in cs]
-        for n, p, m in cs:
-            ok_all &= p
-            print(f"  {'PASS' if p else 'FAIL'}  {n}: {m}")
-        print()
-    if a.json:
-        from dem.io import atomic_write_json
+    from acceptance_report import report
 
-        atomic_write_json(a.json, {"sweep": os.path.abspath(a.sweep), "checks": report,
-                                   "all_pass": bool(ok_all)})
-    print("all checks pass" if ok_all else "some checks FAIL")
-    return 0 if ok_all else 1
-
+    return report(a.sweep, [(m, table(m, data[m]), checks(data[m])) for m in sorted(data)],
+                  a.json)
 
 if __name__ == "__main__":
     sys.exit(main())
