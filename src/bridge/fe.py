@@ -185,8 +185,7 @@ def laws_values(path, rn: float, bc: str | None = None, *, allow_unusable: bool 
         laws, source = Laws.read(path), os.path.abspath(path)
     ev = laws.evaluate(rn)
     peak = laws.law(FRICTION_PEAK_LAW)
-    ev["phi_w_peak_deg"] = (None if peak is None or ev.get("phi_w_deg") is None
-                            else math.degrees(math.atan(peak(rn))))
+    ev["phi_w_peak_deg"] = None if ev.get("phi_w_deg") is None else laws.phi_w_peak_deg(rn)
     in_range = ev.get("regime") != "interface" or bool(laws.in_range(rn))
     if bc is not None:
         if bc not in MODE_LAWS:

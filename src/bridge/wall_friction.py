@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from typing import Callable
 
+from .reference import COMPARED_WITH
+
 __all__ = ["FRICTION", "FRICTION_SOURCES", "PAPER_FRICTION", "friction_key"]
 
 #: The wall friction laws, y = tan(phi_w) against R_n: residual (the FE's limit) and peak.
@@ -17,8 +19,9 @@ FRICTION = ("phi_w", "phi_w_peak")
 #: friction"); in periodic mode the two are the same figure.
 FRICTION_SOURCES = {"phi_w": ("phi_bottom_res_deg", "phi_res_deg"),
                     "phi_w_peak": ("phi_bottom_peak_deg", "phi_peak_deg")}
-#: The paper's Table 2 value each friction law is compared with (bridge.reference)
-PAPER_FRICTION = {"phi_w": "phi_res_deg", "phi_w_peak": "phi_peak_deg"}
+#: The paper's Table 2 value each friction law is compared with: the one
+#: bridge.reference.COMPARED_WITH names for the bottom-wall friction
+PAPER_FRICTION = {q: COMPARED_WITH[keys[0]] for q, keys in FRICTION_SOURCES.items()}
 
 
 def friction_key(q: str, has: Callable[[str], bool]) -> str:

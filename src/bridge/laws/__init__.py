@@ -47,7 +47,8 @@ from .table import fit_table, format_laws, format_points, verdict_lines
 from .verdict import DELTA_AIC_MAX, R2_MIN, judge
 
 __all__ = ["Points", "check_forms", "fit_friction", "friction_points", "ALL_QUANTITIES",
-           "FRICTION", "FRICTION_SOURCES", "PAPER_FRICTION", "fit_law", "fit_laws", "fit_paper", "fit_points",
+           "FRICTION", "FRICTION_SOURCES", "PAPER_FRICTION", "fit_law", "fit_laws", "fit_paper",
+           "fit_points",
            "fit_quantity", "paper_points", "points_from_aggregate", "points_from_stats",
            "DEFAULT_CANDIDATES", "DOMAINS",
            "FORMS", "FULLY_ROUGH", "PAPER_FORMS", "QUANTITIES", "RN_CRIT", "Form", "LawsError",

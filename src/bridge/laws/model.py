@@ -138,9 +138,11 @@ class Laws:
 
     def phi_w_deg(self, Rn: float) -> float | None:
         """The residual wall friction angle phi_w = atan(law(R_n)) [deg]; None without a law."""
-        if self.phi_w is None:
-            return None
-        return math.degrees(math.atan(self.phi_w(_check_Rn(Rn))))
+        return _angle_deg(self.phi_w, Rn)
+
+    def phi_w_peak_deg(self, Rn: float) -> float | None:
+        """The peak wall friction angle atan(phi_w_peak law(R_n)) [deg]; None without a law."""
+        return _angle_deg(self.phi_w_peak, Rn)
 
     def regime(self, Rn: float) -> str:
         """"fully_rough" for R_n >= Rn_crit, else "interface"."""
@@ -217,6 +219,11 @@ class Laws:
         text = self.dumps()                    # fails (nothing written) on NaN/inf
         _parse_laws(json.loads(text), str(path))
         atomic_write_text(path, text)
+
+
+def _angle_deg(law, Rn) -> float | None:
+    """atan(law(R_n)) in degrees for a tan(phi) law; None without one."""
+    return None if law is None else math.degrees(math.atan(law(_check_Rn(Rn))))
 
 
 def dumps_evaluation(result: Mapping) -> str:

@@ -222,6 +222,7 @@ def _dem_friction_key(data: ReportData, m, rn, key):
     other ``key`` as it is."""
     if key not in FRICTION:
         return key
+
     def has(k):
         st = data.stat(m, rn, k)
         return st is not None and st.n > 0 and st.missing == 0
