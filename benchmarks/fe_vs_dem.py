@@ -98,7 +98,8 @@ def table(rows, missing) -> str:
                  _f(r["phi_peak_deg"]["diff"], "{:+.1f}"), mark[ck["phi_peak"]["ok"]],
                  res, _f(r["phi_res_deg"]["dem"], "{:.1f}"),
                  _f(r["phi_res_deg"]["diff"], "{:+.1f}"), mark[ck["phi_res"]["ok"]],
-                 _f(ts["fe"], "{:.1f}"), dem_ts, mark[ck["t_s"]["ok"]],
+                 "sliding" if ts.get("fe_zone") == "sliding" else _f(ts["fe"], "{:.1f}"),
+                 dem_ts, mark[ck["t_s"]["ok"]],
                  _f(r["u_w"]["fe"], "{:.3f}", 1e3), _f(r["u_w"]["dem"], "{:.3f}", 1e3),
                  _f(r["omega_w"]["fe"], "{:.3g}"), _f(r["omega_w"]["dem"], "{:.3g}"),
                  "pass" if ck["ok"] else "FAIL: " + ", ".join(ck["failed"])]

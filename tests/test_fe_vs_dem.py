@@ -48,11 +48,11 @@ def dem(root, rn, *, phi_peak=38.5, phi_res=32.0, t_s=10.0, **results):
     return folder
 
 
-def fe(root, rn, mode="kinematic", *, t_s=12.0, status="converged", phi_shift=0.0):
+def fe(root, rn, mode="kinematic", *, t_s=12.0, status="converged", phi_shift=0.0, b=B_FE):
     folder = root / "fe" / f"spheres_rn{rn:g}_{mode}"
     folder.mkdir(parents=True, exist_ok=True)
     phi = [p + phi_shift for p in PHI]
-    u_w = [B_FE * u for u in U] if mode != "fixed" else [0.0] * len(U)
+    u_w = [b * u for u in U] if mode != "fixed" else [0.0] * len(U)
     om = [A_FE * w / D50 for w in u_w]
     res = {"schema": "dembc.fe_result", "schema_version": 1, "status": status,
            "wall_mode": mode, "A": A_FE, "B": B_FE, "C": 2.0,
@@ -169,6 +169,40 @@ def test_the_t_s_rules(tmp_path, capsys, rn, mode, dem_kw, fe_t_s, ok, rule):
         assert ">=20.0" in printed
     if dem_kw.get("zone_attached") is False:
         assert dem_kw.get("zone_state", "detached") in printed
+
+
+@pytest.mark.parametrize("dem_kw, fe_b, ok, why", [
+    # both slide as a block (B >= 0.95 by the DEM's rule): no zone in either, whatever the
+    # decay length of the FE's small wall rotation (its omega-rule value 16.8 d50 here)
+    (dict(t_s=None, zone_attached=False, zone_state="sliding"), 0.96, True, "the FE slides"),
+    (dict(t_s=None, zone_attached=False, zone_state="sliding"), 0.94, False, "FE 16.80 > 3"),
+    # a thin DEM zone and a sliding FE: both thin
+    (dict(t_s=1.5), 0.99, True, "the FE slides"),
+])
+def test_a_sliding_fe_layer_has_no_zone_by_the_dems_rule(tmp_path, capsys, dem_kw, fe_b, ok, why):
+    out = tmp_path / "out"
+    dem(out, 0.01, **dem_kw)
+    fe(out, 0.01, t_s=16.8, b=fe_b)
+    row, = table_fe(collect(out))
+    ts = row["t_s_d50"]
+    # u_w = b U at the DEM's u_x = U_MAX: fe_B = b exactly
+    assert ts["fe_B"] == pytest.approx(fe_b, rel=1e-12)
+    assert ts["fe_zone"] == ("sliding" if fe_b >= 0.95 else None)
+    t = row["check"]["t_s"]
+    assert t["ok"] is ok and why in t["why"], t
+    rc, printed, _ = run(capsys, out)
+    assert rc == (0 if ok else 1)
+    line = next(ln for ln in printed.splitlines() if ln.split()[:1] == ["spheres"])
+    assert line.split()[11] == ("sliding" if fe_b >= 0.95 else "16.8")   # the FE t_s column
+
+
+def test_a_sliding_fe_layer_fails_where_the_dem_has_a_zone(tmp_path):
+    out = tmp_path / "out"
+    dem(out, 0.5, t_s=8.0)
+    fe(out, 0.5, t_s=8.0, b=0.97)           # the omega-rule value would pass; the zone is not there
+    row, = table_fe(collect(out))
+    t = row["check"]["t_s"]
+    assert t["ok"] is False and "slides" in t["why"], t
 
 
 def test_a_dem_rn_without_an_fe_case_fails(tmp_path, capsys):

@@ -17,7 +17,7 @@ import math
 from .. import reference
 from ..wall_friction import FRICTION, friction_key
 from .data import MM_PER_M, PERCENT, ReportData, num
-from .validation import judge
+from .validation import fe_zone_state, judge
 
 __all__ = ["table2", "table3", "table_c", "table_laws", "table_fe", "table_materials",
            "table_coordination", "table_times", "fmt", "md_table2", "md_table3", "md_table_c",
@@ -238,7 +238,9 @@ def table_fe(data: ReportData) -> list[dict]:
     it).  Wall slip ``u_w`` [m] and
     rotation ``omega_w`` [rad, clockwise +]: the DEM's residual means (``slip_u``,
     ``omega``) and the FE's at the DEM's u_x.  t_s [d50] with the DEM's lower bound
-    (``t_s_min_d50``) and zone state (attached, detached, sliding, none).  ``check``: the verdict of issue 18's
+    (``t_s_min_d50``) and zone state (attached, detached, sliding, none), and the FE's zone
+    state by the DEM's rule (``fe_zone`` "sliding" where its wall slip at the DEM's u_x is at
+    least SLIDING_B u_x, ``fe_B`` that fraction).  ``check``: the verdict of issue 18's
     tolerances (:func:`bridge.report.validation.judge`)."""
     rows = []
     for f in data.fe:
@@ -287,6 +289,11 @@ def table_fe(data: ReportData) -> list[dict]:
             dem_v = _mean(data, f.model, f.rn, demk) if c else None
             row[key] = {"fe": fe_v, "dem": dem_v, "diff": _diff(fe_v, dem_v)}
         row["u_x"] = u_x
+        # the FE's zone state by the DEM's rule (slip fraction at the DEM's u_x)
+        fe_B = (row["u_w"]["fe"] / u_x if row["u_w"]["fe"] is not None and u_x
+                else num(imp.get("B")))
+        row["t_s_d50"]["fe_B"] = fe_B
+        row["t_s_d50"]["fe_zone"] = fe_zone_state(fe_B)
         row["laws_fallback"] = bool(li is not None and li.source == "paper")
         row["check"] = judge(row)
         rows.append(row)
@@ -494,6 +501,12 @@ def _ok(check: dict) -> str:
     return {True: "✓", False: "✗", None: "·"}[check["ok"]]
 
 
+def _t_s_fe(cell: dict) -> str:
+    if cell.get("fe_zone") == "sliding":     # by the DEM's rule: no zone, whatever its ω decay
+        return f"sliding (ω-rule {fmt(cell['fe'], '{:.1f}')})"
+    return fmt(cell["fe"], "{:.1f}")
+
+
 def _t_s_dem(cell: dict) -> str:
     if cell["dem"] is not None:
         return _with_se(cell, "dem", "{:.1f}")
@@ -518,7 +531,7 @@ def md_table_fe_dem(rows) -> str:
                     *_fe_dem(r["phi_peak_deg"], "{:.1f}", "{:+.1f}"), _ok(ck["phi_peak"]),
                     fe_res, _with_se(res, "dem", "{:.1f}"), fmt(res["diff"], "{:+.1f}"),
                     _ok(ck["phi_res"]),
-                    fmt(r["t_s_d50"]["fe"], "{:.1f}"), _t_s_dem(r["t_s_d50"]), _ok(ck["t_s"]),
+                    _t_s_fe(r["t_s_d50"]), _t_s_dem(r["t_s_d50"]), _ok(ck["t_s"]),
                     fmt(_scaled(r["u_w"]["fe"], MM_PER_M), "{:.3f}"),
                     fmt(_scaled(r["u_w"]["dem"], MM_PER_M), "{:.3f}"),
                     fmt(r["omega_w"]["fe"], "{:.3g}"), fmt(r["omega_w"]["dem"], "{:.3g}"),

@@ -17,6 +17,11 @@ replicates):
   - else at R_n >= :data:`T_S_RN_MIN` (0.25): |FE/DEM - 1| <= :data:`T_S_REL_TOL` (30 %);
     where the DEM's t_s is only a lower bound (its zone reaches the top cell,
     ``t_s_min_d50``) the FE must reach (1 - 30 %) of that bound;
+  - the FE's zone is classified by the DEM's rule (:func:`fe_zone_state`: "sliding" where
+    its wall slip at the DEM's u_x is at least ``dem.wall_measures.SLIDING_B`` = 95 % of u_x,
+    the layer then moves as a block on the wall and has no zone whatever the decay length of
+    its small wall rotation): a sliding FE meets "thin" and fails every rule that asks for a
+    zone of the DEM's thickness;
   - else (R_n < 0.25 with a DEM zone thicker than 2 d50), and where the DEM's zone is
     detached from the wall or there is none (``zone_state`` "detached" / "none", or
     ``zone_attached`` false in an older stats.json: t_s undefined), t_s is shown, not
@@ -26,12 +31,13 @@ A case passes when the FE converged, a DEM run is there, and every judged quanti
 its tolerance; a quantity that should be judged but has no value fails.  The wall slip and
 rotation are shown beside these (the laws' own check is docs/cosserat.md's; the acceptance's
 2 % on them is against the law values, not the DEM's).  Tolerances are the issue's, not
-tuned.  Plain Python: no numpy.
+tuned.  Plain Python (the one constant shared with the DEM's rule is imported when used).
 """
 from __future__ import annotations
 
 __all__ = ["PHI_RES_TOL_DEG", "PHI_PEAK_TOL_DEG", "T_S_REL_TOL", "T_S_RN_MIN",
-           "T_S_THIN_DEM_D50", "T_S_THIN_FE_MAX_D50", "judge", "t_s_rule", "TOLERANCES"]
+           "T_S_THIN_DEM_D50", "T_S_THIN_FE_MAX_D50", "fe_zone_state", "judge", "t_s_rule",
+           "TOLERANCES"]
 
 #: issue 18, acceptance: FE phi_res within +-2 deg of the DEM's, phi_peak within +-3 deg
 PHI_RES_TOL_DEG = 2.0
@@ -48,7 +54,8 @@ TOLERANCES = (f"φ_res: |FE − DEM| ≤ {PHI_RES_TOL_DEG:g}°; φ_peak: |FE −
               f"{PHI_PEAK_TOL_DEG:g}°; t_s: FE ≤ {T_S_THIN_FE_MAX_D50:g} d50 where the DEM's "
               f"≤ {T_S_THIN_DEM_D50:g} d50 (or the DEM slides on the wall), else within "
               f"±{T_S_REL_TOL:.0%} at R_n ≥ {T_S_RN_MIN:g}, not judged for a detached DEM "
-              "zone (issue 18)")
+              "zone; an FE layer whose wall slip is ≥ 95 % of u_x slides as a block (no "
+              "zone), by the DEM's rule (issue 18)")
 
 
 def _within(diff, tol) -> dict:
@@ -57,17 +64,34 @@ def _within(diff, tol) -> dict:
     return {"ok": abs(diff) <= tol, "why": f"|Δ| = {abs(diff):.2f}° {'≤' if abs(diff) <= tol else '>'} {tol:g}°"}
 
 
-def t_s_rule(rn: float, fe, dem, dem_lower_bound=None, dem_zone=None) -> dict:
+def fe_zone_state(fe_B) -> str | None:
+    """The FE layer's zone state by the DEM's rule (``dem.wall_measures.zone_state``):
+    "sliding" where the fraction ``fe_B`` = u_w/u_x of its top displacement taken by the wall
+    slip is at least ``SLIDING_B`` (no zone in the layer), else None (the FE's t_s stands);
+    None for an unknown fraction."""
+    from dem.wall_measures import SLIDING_B
+
+    if fe_B is None or not fe_B == fe_B:
+        return None
+    return "sliding" if fe_B >= SLIDING_B else None
+
+
+def t_s_rule(rn: float, fe, dem, dem_lower_bound=None, dem_zone=None, fe_zone=None) -> dict:
     """The t_s verdict: ``{"ok": True | False | None (not judged), "rule", "why"}``; ``fe``,
     ``dem``, ``dem_lower_bound`` in d50 (None: undefined), ``dem_zone`` the DEM's
     ``zone_state`` ("attached", "detached", "sliding", "none", "mixed" over replicates) or
-    None (unknown)."""
+    None (unknown); ``fe_zone`` the FE's (:func:`fe_zone_state`: "sliding" or None)."""
     if dem is None and dem_zone in ("detached", "none", "mixed"):
         return {"ok": None, "rule": "not judged", "why": f"the DEM zone: {dem_zone}"}
     sliding = dem is None and dem_zone == "sliding"
+    fe_slides = fe_zone == "sliding"
     if sliding or (dem is not None and dem <= T_S_THIN_DEM_D50):
         rule = (f"{'DEM slides on the wall' if sliding else 'thin DEM zone'} "
                 f"(≤ {T_S_THIN_DEM_D50:g} d50): FE ≤ {T_S_THIN_FE_MAX_D50:g} d50")
+        if fe_slides:
+            return {"ok": True, "rule": rule,
+                    "why": "the FE slides on the wall as a block too (no zone; ω-rule "
+                           f"{'undefined' if fe is None else f'{fe:.1f} d50'})"}
         if fe is None:
             return {"ok": False, "rule": rule, "why": "FE t_s undefined"}
         ok = fe <= T_S_THIN_FE_MAX_D50
@@ -77,6 +101,9 @@ def t_s_rule(rn: float, fe, dem, dem_lower_bound=None, dem_zone=None) -> dict:
         return {"ok": None, "rule": "not judged",
                 "why": f"R_n < {T_S_RN_MIN:g} and no thin DEM zone"}
     rule = f"±{T_S_REL_TOL:.0%} (R_n ≥ {T_S_RN_MIN:g})"
+    if fe_slides and (dem is not None or dem_lower_bound is not None):
+        return {"ok": False, "rule": rule if dem is not None else "DEM zone reaches the top",
+                "why": "the FE slides on the wall as a block (no zone) where the DEM has one"}
     if dem is None and dem_lower_bound is not None:
         lo = (1.0 - T_S_REL_TOL) * dem_lower_bound
         rule = f"DEM ≥ {dem_lower_bound:.1f} d50 (zone reaches the top): FE ≥ {lo:.1f} d50"
@@ -100,7 +127,7 @@ def judge(row: dict) -> dict:
            "phi_res": _within(row["phi_res_deg"]["diff"], PHI_RES_TOL_DEG)}
     ts = row["t_s_d50"]
     out["t_s"] = t_s_rule(row["Rn"], ts["fe"], ts["dem"], ts.get("dem_lower_bound"),
-                          ts.get("dem_zone"))
+                          ts.get("dem_zone"), ts.get("fe_zone"))
     failed = []
     if row["status"] != "converged":
         failed.append(f"FE {row['status']}")
