@@ -379,6 +379,59 @@ def test_free_spin_is_kept_exactly_with_damping_on():
     assert s.B.theta[0, 0] == pytest.approx(10.0 * s.time, rel=1e-12)
 
 
+@pytest.mark.parametrize("mixed", [False, True])
+def test_sphere_orientation_is_the_closed_form_rotation_and_changes_nothing_else(mixed):
+    """With ``sphere_orientation`` a freely spinning sphere's q is the rotation by |w| t about
+    w (q = (cos(|w|t/2), sin(|w|t/2) w/|w|); the Taylor form of the step is exact to
+    round-off, 1000 steps accumulate < 1e-12); without it q keeps its initial value and every
+    other array is bit-identical.  ``mixed``: a clump in the system too (the body path)."""
+    from dem.clumps import paper_template
+
+    w0 = np.array([10.0, -3.0, 2.0])
+    runs = {}
+    for on in (True, False):
+        s = System(gravity=(0, 0, -9.81), damping=0.08, threads=1, sphere_orientation=on)
+        g = s.add_material(Material(rolling=True))
+        # sphere 0 spins freely; 1 and 2 press on each other and on the floor (rolling on)
+        s.add_spheres([[0, 0, 10e-3], [0, 0, -0.05e-3], [1.95e-3, 0.2e-3, -0.05e-3]], 1e-3, g,
+                      w=[w0, [0.0, 40.0, 0.0], [0.0, 0.0, 0.0]])
+        if mixed:
+            s.add_clumps(paper_template(), 1e-3, [[0.0, 0.0, 5e-3]], quat=[[1.0, 0, 0, 0]],
+                         material=g, w=[[0.0, 5.0, 1.0]])
+        s.add_wall("floor", Plane((0, 0, -1.0e-3), (0, 0, 1)), g)
+        s.run(1000)
+        runs[on] = s
+    a, b = runs[True], runs[False]
+    assert np.all(a.B.theta[2] != 0) and np.all(a.B.v[2] != 0)   # contacts did act on 2
+    # the free sphere (index 0) touches nothing for these 1000 steps: exact spin
+    t, wn = a.time, float(np.linalg.norm(w0))
+    expect = np.r_[math.cos(0.5 * wn * t), math.sin(0.5 * wn * t) * w0 / wn]
+    assert np.allclose(a.B.q[0], expect, rtol=0, atol=1e-12)
+    assert np.array_equal(b.B.q[0], [1.0, 0.0, 0.0, 0.0])
+    for name in ("x", "v", "w", "theta", "u", "F", "T"):
+        assert np.array_equal(getattr(a.B, name), getattr(b.B, name)), name
+    assert np.array_equal(b.B.q[1], [1.0, 0.0, 0.0, 0.0]) and a.B.q[1, 0] < 1.0
+    if mixed:  # the clump's orientation is integrated either way, identically
+        assert np.array_equal(a.B.q[3], b.B.q[3])
+        assert np.max(np.abs(a.B.q[3] - [1.0, 0, 0, 0])) > 1e-6
+    assert a.config()["sphere_orientation"] is True and b.config()["sphere_orientation"] is False
+
+
+def test_sphere_orientation_survives_save_and_load(tmp_path):
+    s = System(gravity=(0, 0, 0), threads=1, sphere_orientation=True)
+    g = s.add_material(Material())
+    s.add_spheres([[0, 0, 0]], 1e-3, g, w=[[10.0, 0.0, 0.0]])
+    s.run(10)
+    s.save(tmp_path / "state.npz")
+    t = System.load(tmp_path / "state.npz")
+    assert t.sphere_orientation is True
+    s.run(10)
+    t.run(10)
+    assert np.array_equal(s.B.q, t.B.q) and not np.array_equal(s.B.q[0], [1, 0, 0, 0])
+    with pytest.raises(ValueError, match="sphere_orientation = 'yes' must be True or False"):
+        System(sphere_orientation="yes")
+
+
 # --------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize("kw,match", [
     (dict(E_c=0.0), "E_c"), (dict(nu_c=0.0), "nu_c"), (dict(nu_c=1.5), "nu_c"),

@@ -414,7 +414,8 @@ def _scalars(s, r_min: float, r_max: float) -> Scalars:
                              f"exceed 2 (2 r_max + skin) = {2 * (2 * r_max + skin):.4g} m")
     vmax = runaway_speed(r_min, dt)
     return Scalars(float(skin), float(dt), s.period.copy(), s.gravity.copy(),
-                   s.damping, s.mass_scale, float(vmax), bool(s._spheres_only))
+                   s.damping, s.mass_scale, float(vmax), bool(s._spheres_only),
+                   bool(s.sphere_orientation))
 
 
 def _wall_scratch(nch: int, n_walls: int) -> WallScratch:
@@ -467,7 +468,8 @@ def from_state(cls, d: dict, threads=None):
     cfg = json.loads(str(d["config"]))
     s = cls(period=cfg["period"], gravity=cfg["gravity"], damping=cfg["damping"], dt=cfg["dt"],
             contact=ContactModel(**cfg["contact"]), skin=cfg["skin"],
-            mass_scale=cfg["mass_scale"], threads=threads or cfg["threads"])
+            mass_scale=cfg["mass_scale"], threads=threads or cfg["threads"],
+            sphere_orientation=cfg.get("sphere_orientation", False))
     for m in cfg["materials"]:
         s.add_material(Material(**m))
     for wi, w in enumerate(cfg["walls"]):

@@ -291,6 +291,7 @@ def system_config(s) -> dict:
     return {"period": s.period.tolist(), "gravity": s.gravity.tolist(),
             "damping": s.damping, "dt": s.S.dt, "dt_critical": s.critical_time_step(),
             "skin": s.S.skin, "mass_scale": s.mass_scale, "threads": s.threads,
+            "sphere_orientation": s.sphere_orientation,
             "contact": asdict(s.contact),
             "materials": [m.to_dict() for m in s.materials],
             "walls": [{"name": w.name, "kind": type(w.geometry).__name__, "material": w.material,

@@ -49,7 +49,9 @@ Contact = namedtuple("Contact", "E nu tanphi roll_on roll_beta roll_eta stiff_mo
 
 #: scalars of the integrator.
 #: alias: spheres only, member arrays x, v, w are the body arrays x, v, w.
-Scalars = namedtuple("Scalars", "skin dt period gravity damping mass_scale vmax alias")
+#: sphere_q: integrate the orientation q of spherical bodies (nothing in the contact laws,
+#: walls or measurements reads it: they use w and the accumulated rotation theta).
+Scalars = namedtuple("Scalars", "skin dt period gravity damping mass_scale vmax alias sphere_q")
 
 #: per-chunk force buffers and per-body flags.
 Buffers = namedtuple("Buffers", "f t disp2 bad")

@@ -49,6 +49,11 @@ class System:
               so a run is reproducible for a fixed thread count.
     domain : optional ((xlo, ylo, zlo), (xhi, yhi, zhi)) box particles must start in
              (non-periodic axes only).
+    sphere_orientation : integrate the orientation quaternion ``B.q`` of spherical bodies
+             (YADE does; LAMMPS' ``nve/sphere`` does not).  Off by default: nothing reads it
+             (contacts, rolling resistance, walls and the measurements use the spin ``B.w``
+             and the accumulated rotation ``B.theta``), and it is 40 % of a sphere's
+             integration (docs/engine.md).  Clump orientations are always integrated.
 
     After :meth:`finalize` (called by :meth:`run` and every method that needs it) the
     runtime arrays of :mod:`dem.state` are attributes: ``B`` bodies, ``M`` members, ``P``
@@ -60,7 +65,7 @@ class System:
 
     def __init__(self, period=(0.0, 0.0, 0.0), gravity=(0.0, 0.0, -9.81), damping=0.08,
                  dt=None, dt_safety=0.5, contact: ContactModel | None = None, skin=None,
-                 mass_scale=1.0, threads=None, domain=None):
+                 mass_scale=1.0, threads=None, domain=None, sphere_orientation=False):
         self.period = np.asarray(period, float).reshape(3)
         if np.any(self.period < 0) or not np.all(np.isfinite(self.period)):
             raise ValueError(f"period {self.period.tolist()} must be >= 0 (0 = not periodic)")
@@ -87,6 +92,9 @@ class System:
         if not 1 <= self.threads <= numba.config.NUMBA_NUM_THREADS:
             raise ValueError(f"threads = {threads} must be in 1..{numba.config.NUMBA_NUM_THREADS}")
         self.domain = None if domain is None else np.asarray(domain, float).reshape(2, 3)
+        if not isinstance(sphere_orientation, (bool, np.bool_)):
+            raise ValueError(f"sphere_orientation = {sphere_orientation!r} must be True or False")
+        self.sphere_orientation = bool(sphere_orientation)
         self.materials: list[Material] = []
         self.walls: list[Wall] = []
         self.time = 0.0

@@ -113,9 +113,10 @@ def _spin_sphere(qw, qx, qy, qz, wx, wy, wz, dt):
 
 
 @njit(**JIT, inline="always")
-def _rotate_sphere(bw, bq, bI, b, Tx, Ty, Tz, kinematic, dt, damping, mass_scale):
-    """A spherical body's damped spin update dw = T/(I s) and its orientation; returns
-    (w^{n+1/2}, q^{n+1}) (a kinematic body keeps its spin)."""
+def _rotate_sphere(bw, bq, bI, b, Tx, Ty, Tz, kinematic, dt, damping, mass_scale, sphere_q):
+    """A spherical body's damped spin update dw = T/(I s) and, with ``sphere_q``, its
+    orientation; returns (w^{n+1/2}, q^{n+1}) (a kinematic body keeps its spin; without
+    ``sphere_q`` q is returned unchanged)."""
     iI = 0.0 if kinematic else 1.0 / (bI[b, 0] * mass_scale)
     aax = Tx * iI
     aay = Ty * iI
@@ -127,7 +128,12 @@ def _rotate_sphere(bw, bq, bI, b, Tx, Ty, Tz, kinematic, dt, damping, mass_scale
     wx = bw[b, 0] + dt * aax
     wy = bw[b, 1] + dt * aay
     wz = bw[b, 2] + dt * aaz
-    qw, qx, qy, qz = _spin_sphere(bq[b, 0], bq[b, 1], bq[b, 2], bq[b, 3], wx, wy, wz, dt)
+    qw = bq[b, 0]
+    qx = bq[b, 1]
+    qy = bq[b, 2]
+    qz = bq[b, 3]
+    if sphere_q:
+        qw, qx, qy, qz = _spin_sphere(qw, qx, qy, qz, wx, wy, wz, dt)
     return wx, wy, wz, qw, qx, qy, qz
 
 
@@ -148,7 +154,7 @@ def _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt):
 @njit(**JIT_PAR)
 def integrate_spheres(bx, bv, bq, bw, bm, bI, bflag, btheta, bu, bF, bT, mx0,
                       f_buf, t_buf, gravity, dt, damping, mass_scale, period,
-                      bdisp2, bbad, vmax):
+                      bdisp2, bbad, vmax, sphere_q):
     """:func:`integrate_bodies` for spheres only (the member arrays are the body arrays):
     sum the chunk loads (and zero the buffers), integrate, write bF/bT, bdisp2 and bbad."""
     for b in prange(bx.shape[0]):
@@ -163,7 +169,7 @@ def integrate_spheres(bx, bv, bq, bw, bm, bI, bflag, btheta, bu, bF, bT, mx0,
         _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, bm[b], kinematic, gravity, dt, damping,
                    mass_scale, period, vmax)
         wx, wy, wz, qw, qx, qy, qz = _rotate_sphere(bw, bq, bI, b, Tx, Ty, Tz, kinematic, dt,
-                                                    damping, mass_scale)
+                                                    damping, mass_scale, sphere_q)
         _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt)
         ddx = min_image(bx[b, 0] - mx0[b, 0], period[0])
         ddy = min_image(bx[b, 1] - mx0[b, 1], period[1])
@@ -175,7 +181,7 @@ def integrate_spheres(bx, bv, bq, bw, bm, bI, bflag, btheta, bu, bF, bT, mx0,
 def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bu, bF, bT,
                      mx, mlev, mpb, mx0, mv, mw,
                      f_buf, t_buf, gravity, dt, damping, mass_scale, period,
-                     bdisp2, bbad, vmax):
+                     bdisp2, bbad, vmax, sphere_q):
     """Sum member loads (and zero the buffers), integrate bodies, place members.
 
     Members get their position x = X + lever, velocity V + W x lever and spin W (a system of
@@ -184,7 +190,8 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bu, bF, 
     Accumulates the unwrapped displacement bu and rotation btheta (integrals of v and w).
     Writes bF/bT (total load of this step, torque about the body centre), bdisp2[b]
     (largest squared member displacement since the last list build) and bbad[b]
-    (1 if the body's velocity became non-finite or exceeded vmax).
+    (1 if the body's velocity became non-finite or exceeded vmax).  ``sphere_q``: integrate
+    the orientation of spherical bodies too (clumps' always are).
     """
     for b in prange(bx.shape[0]):
         Fx = 0.0
@@ -259,7 +266,7 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bu, bF, 
             wx, wy, wz = quat_rotate(qw, qx, qy, qz, ox, oy, oz)
         else:
             wx, wy, wz, qw, qx, qy, qz = _rotate_sphere(bw, bq, bI, b, Tx, Ty, Tz, kinematic, dt,
-                                                        damping, mass_scale)
+                                                        damping, mass_scale, sphere_q)
         _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt)
         # place members rigidly; track displacement since the last list build
         dmax = 0.0
