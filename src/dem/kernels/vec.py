@@ -16,12 +16,12 @@ def cross(ax, ay, az, bx, by, bz):
 
 @njit(**JIT, inline="always")
 def sgn(x):
-    """sign with sgn(0) = 0 (so a body at rest is not damped)."""
-    if x > 0.0:
-        return 1.0
-    if x < 0.0:
-        return -1.0
-    return 0.0
+    """sign with sgn(0) = 0 (so a body at rest is not damped) and sgn(NaN) = 0.
+
+    Written as two selects, not branches: the sign of a damped body's a v flips at random
+    from step to step, and the mispredicted branches of the six signs per sphere cost 0.55 ms
+    of a 0.9 ms integration step on the 10k reference packing (docs/engine.md)."""
+    return (1.0 if x > 0.0 else 0.0) - (1.0 if x < 0.0 else 0.0)
 
 
 @njit(**JIT, inline="always")
