@@ -418,14 +418,22 @@ def _scalars(s, r_min: float, r_max: float) -> Scalars:
                    bool(s.sphere_orientation))
 
 
+#: unused entries appended to each chunk's row of the wall scratch, 64 bytes (one cache line)
+#: or more per array: rows are written by different threads for every wall contact, and two
+#: rows in one line would bounce it between the cores (false sharing); the kernels index only
+#: the leading MAXC / SLOTS / n_walls entries
+ROW_PAD_8B = 8
+
+
 def _wall_scratch(nch: int, n_walls: int) -> WallScratch:
     from .kernels.walls import MAXC
 
-    nw = max(n_walls, 1)
+    nw = max(n_walls, 1) + ROW_PAD_8B
+    c = MAXC + ROW_PAD_8B
     # per chunk: candidate keys, (type, id, wall, slot), geometry (normal 3, overlap, point 3,
     # ok), slot status, then the per-wall force/torque/stiffness/count reductions (kernels.walls)
-    return WallScratch(np.zeros((nch, MAXC), np.int64), np.zeros((nch, MAXC, 4), np.int64),
-                       np.zeros((nch, MAXC, 8)), np.zeros((nch, SLOTS), np.int64),
+    return WallScratch(np.zeros((nch, c), np.int64), np.zeros((nch, c, 4), np.int64),
+                       np.zeros((nch, c, 8)), np.zeros((nch, SLOTS + ROW_PAD_8B), np.int64),
                        np.zeros((nch, nw, 3)), np.zeros((nch, nw, 3)), np.zeros((nch, nw)),
                        np.zeros((nch, nw)), np.zeros(nch, np.int64))
 
