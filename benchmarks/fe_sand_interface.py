@@ -65,11 +65,37 @@ def needed(material, peak_deg, res_deg, sigma_n=1e5, gamma=2.0, lo_deg=5.0, hi_d
                                 phir_deg=phir, phicv_deg=phir)
         return _shear(m, sigma_n, gamma)[1] - res_deg
 
+    phir = _bisect(res_gap, lo_deg, hi_deg)
+
+    # both together, the dilatancy kept: phicv (Rowe's reference) stays the material's, phir
+    # is solved for the residual, then phip above it for the peak
+    def base_for(phir_):
+        return dataclasses.replace(material, phir_deg=phir_,
+                                   phicv_deg=min(material.phicv_deg, phir_),
+                                   phip_deg=max(material.phip_deg, phir_ + 0.1),
+                                   phi0_deg=min(material.phi0_deg, phir_))
+
+    def res_gap_kept(phir_):
+        return _shear(base_for(phir_), sigma_n, gamma)[1] - res_deg
+
+    joint = None
+    phir_j = _bisect(res_gap_kept, lo_deg, hi_deg)
+    if phir_j is not None:
+        base = base_for(phir_j)
+
+        def joint_gap(phip):
+            return _shear(dataclasses.replace(base, phip_deg=phip), sigma_n, gamma)[0] - peak_deg
+
+        phip_j = _bisect(joint_gap, base.phip_deg, hi_deg)
+        if phip_j is not None:
+            joint = dataclasses.replace(base, phip_deg=phip_j)
     return {"own_peak_deg": own_peak, "own_end_deg": own_end,
             "phip_needed_deg": _bisect(peak_gap, max(lo_deg, material.phir_deg), hi_deg),
-            "phir_needed_deg": _bisect(res_gap, lo_deg, hi_deg),
+            "phir_needed_deg": phir,
             "coaxial_phicv_deg": (math.degrees(math.asin(math.tan(math.radians(res_deg))))
-                                  if math.tan(math.radians(res_deg)) <= 1 else None)}
+                                  if math.tan(math.radians(res_deg)) <= 1 else None),
+            "joint": joint,
+            "joint_shear": None if joint is None else _shear(joint, sigma_n, gamma)}
 
 
 def main(argv=None) -> int:
@@ -79,6 +105,7 @@ def main(argv=None) -> int:
     ap.add_argument("--res", type=float, required=True, help="DEM bottom-wall residual friction [deg]")
     ap.add_argument("--sigma-n", type=float, default=1e5, help="normal stress [Pa] (default 1e5)")
     ap.add_argument("--gamma", type=float, default=2.0, help="shear strain of the residual (default 2)")
+    ap.add_argument("--write", metavar="PATH", help="write the material of both angles together (TOML)")
     a = ap.parse_args(argv)
     for name, v, lo, hi in (("--peak", a.peak, 0.0, 80.0), ("--res", a.res, 0.0, 80.0),
                             ("--sigma-n", a.sigma_n, 0.0, math.inf), ("--gamma", a.gamma, 0.0, 10.0)):
@@ -101,6 +128,19 @@ def main(argv=None) -> int:
     print(f"DEM rough wall: peak {a.peak:g}, residual {a.res:g} deg")
     print(f"needed: phip {f(r['phip_needed_deg'])} (peak), phir = phicv {f(r['phir_needed_deg'])} "
           f"(residual); coaxial critical state asin(tan phi_res) = {f(r['coaxial_phicv_deg'])}")
+    j = r["joint"]
+    if j is None:
+        print("both together: none in range")
+        return 0
+    pk, end = r["joint_shear"]
+    print(f"both together, dilatancy kept: phip {j.phip_deg:.2f}, phir {j.phir_deg:.2f}, phicv "
+          f"{j.phicv_deg:.2f} deg "
+          f"(simple shear: peak {pk:.2f}, at gamma = {a.gamma:g} {end:.2f} deg)")
+    if a.write:
+        j.to_toml(a.write, comment=(f"interface-calibrated by benchmarks/fe_sand_interface.py from "
+                                    f"{a.material}: DEM rough-wall friction peak {a.peak:g}, "
+                                    f"residual {a.res:g} deg at {a.sigma_n:g} Pa"))
+        print(f"written {a.write}")
     return 0
 
 
