@@ -43,12 +43,19 @@ def test_phase_times_sum_to_the_run_and_leave_results_unchanged(walls):
     # the parts are a partition of the run's wall time (scaled ticks: exact for the loop)
     assert sum(b["seconds"].values()) == pytest.approx(b["run_s"], rel=1e-9)
     if not walls:     # only the timer reads themselves (tens of ticks a step)
-        # the counter keeps ticking while the process is descheduled, so on a loaded machine
-        # one preemption inside this tiny phase can give it 0.65 % of a 400-step run (seen
-        # with four processes on two cores); one of three profiled runs must meet the bound
-        shares = [b["share"]]
+        # Ticks per step of the wall phase: this box without walls against the same box on a
+        # wall (a real wall_forces call), measured 124-127 against 8 500-8 800 on the idle
+        # machine (2026-12-18).  The bound, 10 % of the wall case, leaves 7x for noise and is
+        # far below any wall work.  The least of three runs, because the counter ticks
+        # through a preemption.
+        k = PHASES.index("wall_forces")
+        ticks = [prof.cycles[k] / prof.steps]
         for _ in range(2):
             p = StepProfile()
             s.run(400, profile=p)
-            shares.append(p.breakdown()["share"])
-        assert any(sh["wall_forces"] < 0.01 * sh["pair_forces"] + 1e-3 for sh in shares), shares
+            ticks.append(p.cycles[k] / p.steps)
+        w = _box(True)
+        w.run(100)
+        pw = StepProfile()
+        w.run(400, profile=pw)
+        assert min(ticks) < 0.1 * pw.cycles[k] / pw.steps, (ticks, pw.cycles[k] / pw.steps)
