@@ -5,7 +5,7 @@ so its wall friction arctan(tau/sigma_n) is bounded by what its material carries
 simple-shear point driver (``cosserat.material.simple_shear_point``, the same driver as
 ``bridge.calibrate.simple_shear_check``).  This script takes a material (the pipeline's
 calibrated ``material_<model>.toml``) and the DEM's bottom-wall friction at the rough wall, and
-finds by bisection
+finds by root bracketing (scipy's brentq)
 
 * the peak friction angle ``phip_deg`` at which the point driver's peak arctan(tau/sigma_n)
   equals the DEM's peak (every other parameter kept), and
@@ -36,17 +36,14 @@ def _shear(material, sigma_n, gamma):
 
 
 def _bisect(f, lo, hi, tol=0.01):
-    """The root of increasing f on [lo, hi] to tol (None when f(hi) < 0 or f(lo) > 0)."""
+    """The root of increasing f on [lo, hi] to tol by scipy's brentq (None when f does not
+    change sign there)."""
+    from scipy.optimize import brentq
+
     flo, fhi = f(lo), f(hi)
     if flo > 0 or fhi < 0:
         return None
-    while hi - lo > tol:
-        mid = 0.5 * (lo + hi)
-        if f(mid) < 0:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+    return float(brentq(f, lo, hi, xtol=tol))
 
 
 def needed(material, peak_deg, res_deg, sigma_n=1e5, gamma=2.0, lo_deg=5.0, hi_deg=57.0) -> dict:
