@@ -1,25 +1,19 @@
 """benchmarks/box_acceptance.py: issue 17's acceptance over a box sweep, on synthetic runs
 whose values are the paper's (every check holds) and then moved past one tolerance."""
-import importlib.util
 import json
 import shutil
-from pathlib import Path
 
 import pytest
 
 from bridge import reference as ref
+from script_loader import load_script
 from test_report import write_dem_case
 
-ROOT = Path(__file__).resolve().parents[1]
 SEEDS = (1, 2, 3)
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("box_acceptance",
-                                                  ROOT / "benchmarks" / "box_acceptance.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("benchmarks", "box_acceptance")
 
 
 def sweep(tmp_path, change=None):

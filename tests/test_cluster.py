@@ -15,7 +15,6 @@ checkpoint exists when the worker is killed; the reference pool run uses the sam
 """
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import re
@@ -283,11 +282,9 @@ def test_without_distributed_one_line_and_the_default_path_does_not_import_it(
 
 
 def _load_example():
-    spec = importlib.util.spec_from_file_location(
-        "cluster_slurm", ROOT / "examples" / "cluster_slurm.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from script_loader import load_script
+
+    return load_script("examples", "cluster_slurm")
 
 
 def test_the_slurm_recipe_generates_the_job_script_the_docs_show(tmp_path, monkeypatch):

@@ -10,21 +10,16 @@ residual angle the script finds must be asin(tan phi_res) — a closed form the 
 """
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from script_loader import load_script
+
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("fe_sand_interface",
-                                                  ROOT / "benchmarks" / "fe_sand_interface.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("benchmarks", "fe_sand_interface")
 
 
 @pytest.mark.parametrize("res_deg", [28.0, 32.0])

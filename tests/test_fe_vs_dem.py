@@ -9,16 +9,14 @@ DEM's u_x are known in closed form.
 """
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
 from bridge.report import collect, table_fe, write_report
+from script_loader import load_script
 from test_report import D50, write_dem_case
 
-ROOT = Path(__file__).resolve().parents[1]
 U_MAX = 7e-3
 WINDOW = (6e-3, 7e-3)
 #: the FE history: U every 0.5 mm; phi_w 0 -> 38 -> 40 (peak at 1 mm), down to 30 at 6 mm,
@@ -29,10 +27,7 @@ B_FE, A_FE = 0.4, 0.1            # u_w = B U, omega_w = A u_w / d50
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("fe_vs_dem", ROOT / "benchmarks" / "fe_vs_dem.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("benchmarks", "fe_vs_dem")
 
 
 def dem(root, rn, *, phi_peak=38.5, phi_res=32.0, t_s=10.0, **results):

@@ -358,14 +358,9 @@ def test_runaway_keeps_the_last_good_checkpoint_and_saves_the_state_in_the_folde
 
 
 def _bench(name):
-    import importlib.util
-    from pathlib import Path
+    from script_loader import load_script
 
-    p = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(name, p)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("benchmarks", name)
 
 
 def test_shear_acceptance_checks_on_synthetic_sweeps(tmp_path, capsys):

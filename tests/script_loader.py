@@ -1,0 +1,16 @@
+"""Scripts of benchmarks/ and examples/ loaded as modules for the tests (they are not a
+package): ``load_script("benchmarks", "fe_vs_dem")``."""
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_script(folder: str, name: str):
+    """The module of ``<repo>/<folder>/<name>.py``, executed afresh."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / folder / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
