@@ -18,7 +18,7 @@ from .measure import min_image, wall_contact_window
 
 __all__ = ["C_AVERAGES", "C_MOMENTS", "C_LEVERS", "C_DEFAULT", "c_variant_names",
            "moment_readings", "combine_readings", "ShearZone", "shear_zone",
-           "ATTACH_GAP_D50", "SLIDING_B", "SLIP_RESOLVABLE_D50", "resolvable_A",
+           "ATTACH_GAP_D50", "SLIDING_B", "SLIP_RESOLVABLE_D50", "resolvable_A", "slides",
            "zone_state", "mechanical_coordination"]
 
 #: the readings of "the moments were evaluated by multiplying the tangential and normal
@@ -157,10 +157,16 @@ def shear_zone(h, omega, h_g: float, d50: float, frac: float = 0.05) -> ShearZon
     return ShearZone(bool(attached), t_s, z_lo, z_hi, float(h[i]), not above.size)
 
 
+def slides(B: float) -> bool:
+    """A specimen (or an FE layer) with slip fraction B = u/u_x >= SLIDING_B slides on the
+    wall as a block: no shear zone above the wall (False for a non-finite B)."""
+    return math.isfinite(B) and B >= SLIDING_B
+
+
 def zone_state(zone: ShearZone, B: float) -> str:
-    """"sliding" (B >= SLIDING_B: no shear zone above the wall), "attached", "detached", or
+    """"sliding" (:func:`slides`: no shear zone above the wall), "attached", "detached", or
     "none" (no positive rotation)."""
-    if math.isfinite(B) and B >= SLIDING_B:
+    if slides(B):
         return "sliding"
     if not math.isfinite(zone.z_peak):
         return "none"

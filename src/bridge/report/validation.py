@@ -67,13 +67,13 @@ def _within(diff, tol) -> dict:
 def fe_zone_state(fe_B) -> str | None:
     """The FE layer's zone state by the DEM's rule (``dem.wall_measures.zone_state``):
     "sliding" where the fraction ``fe_B`` = u_w/u_x of its top displacement taken by the wall
-    slip is at least ``SLIDING_B`` (no zone in the layer), else None (the FE's t_s stands);
-    None for an unknown fraction."""
-    from dem.wall_measures import SLIDING_B
+    slip passes ``dem.wall_measures.slides`` (no zone in the layer), else None (the FE's t_s
+    stands, as for an unknown fraction)."""
+    from dem.wall_measures import slides
 
-    if fe_B is None or not fe_B == fe_B:
+    if fe_B is None:
         return None
-    return "sliding" if fe_B >= SLIDING_B else None
+    return "sliding" if slides(fe_B) else None
 
 
 def t_s_rule(rn: float, fe, dem, dem_lower_bound=None, dem_zone=None, fe_zone=None) -> dict:
