@@ -117,7 +117,12 @@ def main(argv=None) -> int:
     except (OSError, ValueError) as exc:
         print(f"fe_sand_interface: error: {a.material}: {exc}", file=sys.stderr)
         return 2
-    r = needed(mat, a.peak, a.res, a.sigma_n, a.gamma)
+    try:
+        r = needed(mat, a.peak, a.res, a.sigma_n, a.gamma)
+    except RuntimeError as exc:   # the point driver did not converge inside the search range
+        print(f"fe_sand_interface: error: {a.material}: {exc} (try a lower --peak/--res)",
+              file=sys.stderr)
+        return 2
     f = lambda v: "none in range" if v is None else f"{v:.2f} deg"  # noqa: E731
     print(f"material {a.material}: phip {mat.phip_deg:.2f}, phir {mat.phir_deg:.2f} deg; simple "
           f"shear at {a.sigma_n / 1e3:g} kPa: peak {r['own_peak_deg']:.2f}, at gamma = {a.gamma:g} "
