@@ -264,6 +264,87 @@ def test_periodic_contact_equals_interior_contact():
     assert np.abs(out[0][2]).max() > 0  # shear history was active
 
 
+def _first_step_loads(x, v, w, rad, mat, mats, period, dt):
+    """Paper eqs 1-4 and the rolling law written pair by pair in numpy, for contacts
+    without history (the first step): the load on every sphere (F, T)."""
+    from dem.kernels.neighbours import brute_force_pairs
+
+    n = len(rad)
+    F = np.zeros((n, 3))
+    T = np.zeros((n, 3))
+    bi, bj = brute_force_pairs(x, rad, np.arange(n), np.asarray(period, float), 0.0)
+    for i, j in zip(bi, bj):
+        d = x[j] - x[i]
+        for k in range(3):
+            if period[k] > 0:
+                d[k] -= period[k] * np.round(d[k] / period[k])
+        dist = np.linalg.norm(d)
+        ri, rj = rad[i], rad[j]
+        if dist >= ri + rj:
+            continue
+        nrm, U = d / dist, ri + rj - dist
+        a, b = mats[mat[i]], mats[mat[j]]
+        kn = 2 * a.E_c * ri * b.E_c * rj / (a.E_c * ri + b.E_c * rj)
+        ka, kb = a.E_c * a.nu_c * ri, b.E_c * b.nu_c * rj
+        ks = 2 * ka * kb / (ka + kb)
+        fn = kn * U
+        vr = (ri + rj) / dist * (v[j] - v[i]) - np.cross(ri * w[i] + rj * w[j], nrm)
+        fs = -ks * dt * (vr - vr.dot(nrm) * nrm)
+        lim = np.tan(np.radians(min(a.friction_deg, b.friction_deg))) * fn
+        if np.linalg.norm(fs) > lim:
+            fs *= lim / np.linalg.norm(fs)
+        q = np.cross(nrm, fs)
+        M = np.zeros(3)
+        if a.rolling and b.rolling:
+            dth = (w[j] - w[i]) * dt
+            M = -2 * a.beta * b.beta / (a.beta + b.beta) * ks * ri * rj * (dth - dth.dot(nrm) * nrm)
+            mlim = min(a.eta * ri, b.eta * rj) * fn
+            if np.linalg.norm(M) > mlim:
+                M *= mlim / np.linalg.norm(M)
+        F[j] += fn * nrm + fs
+        F[i] -= fn * nrm + fs
+        T[i] += -(ri - U / 2) * q - M
+        T[j] += -(rj - U / 2) * q + M
+    return F, T
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_batched_pair_kernel_equals_the_law_pair_by_pair(threads):
+    """The pair kernel gathers contacts into batches of BATCH and scatters the results
+    (kernels.pairs); here thousands of contacts over many batches, rows split between
+    batches, two materials (one rolling) and the radius law must give every sphere the load
+    of the law applied pair by pair.  Tolerance: both sum the same few terms in double
+    precision, so they agree to round-off (1e-12 relative to the largest load)."""
+    from dem.kernels.pairs import BATCH
+
+    rng = np.random.default_rng(11)
+    n, L = 1200, 3.6e-3
+    rad = rng.uniform(1.0e-4, 1.6e-4, n)
+    x = random_spheres(rad, (0, 0, 0), (L, L, L), period=(L, L, L), seed=4)
+    rad = rad * 1.2  # overlaps of up to 20 % of the radius
+    v = rng.normal(0, 0.05, (n, 3))
+    w = rng.normal(0, 200.0, (n, 3))
+    mats = [Material(E_c=300e6, nu_c=0.3, friction_deg=30.0, rolling=True, beta=0.7, eta=0.4),
+            Material(E_c=150e6, nu_c=0.2, friction_deg=20.0)]
+    s = System(period=(L, L, L), gravity=(0, 0, 0), damping=0.0, threads=threads)
+    g = [s.add_material(m) for m in mats]
+    half = n // 2
+    s.add_spheres(x[:half], rad[:half], g[0], v=v[:half], w=w[:half])
+    s.add_spheres(x[half:], rad[half:], g[1], v=v[half:], w=w[half:])
+    s.finalize()
+    assert s.threads == threads
+    mat = np.r_[np.zeros(half, int), np.ones(n - half, int)]
+    F, T = _first_step_loads(s.B.x.copy(), s.B.v.copy(), s.B.w.copy(), rad, mat, mats, (L, L, L), s.S.dt)
+    contacts = int(np.count_nonzero(np.linalg.norm(F, axis=1)))
+    s.run(1)
+    assert int(np.count_nonzero(s.P.state)) > 20 * BATCH  # many batches
+    assert contacts > 0.9 * n
+    scale = np.abs(F).max()
+    assert np.abs(s.B.F - F).max() < 1e-12 * scale
+    assert np.abs(s.B.T - T).max() < 1e-12 * np.abs(T).max()
+    assert abs(s.B.F.sum(axis=0)).max() < 1e-12 * scale  # Newton's third law
+
+
 @pytest.mark.parametrize("period", [(0, 0, 0), (0, 3e-3, 0), (3e-3, 3e-3, 3e-3)])
 def test_neighbour_list_equals_brute_force(period):
     from dem.kernels.neighbours import brute_force_pairs, build_pairs

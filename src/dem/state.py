@@ -54,4 +54,5 @@ Contact = namedtuple("Contact", "E nu tanphi roll_on roll_beta roll_eta stiff_mo
 Scalars = namedtuple("Scalars", "skin dt period gravity damping mass_scale vmax alias sphere_q")
 
 #: per-chunk force buffers and per-body flags.
-Buffers = namedtuple("Buffers", "f t disp2 bad")
+Buffers = namedtuple("Buffers", "f t disp2 bad scratch slots")
+#: (scratch, slots: the pair kernel's per-chunk batch block and its (pair, i, j) slots)

@@ -9,6 +9,14 @@ material uses rolling resistance).
 Stiffness modes: 0 = paper/YADE radius law K_n = 2 E1R1 E2R2/(E1R1 + E2R2),
 K_s = same with E*nu (one material: K_n = E_c 2R_AR_B/(R_A+R_B), K_s = nu_c K_n);
 1 = constant K_n, K_s (LAMMPS ``hooke``).
+
+The kernel works in batches of ``BATCH`` contacts (docs/engine.md, "The batched pair
+kernel"): a scalar pass over the listed pairs tests the distances and gathers the contacts'
+inputs into a flat scratch block; :func:`_law` evaluates the contact law over the batch in a
+loop the compiler vectorizes (no gathers, no data-dependent branches left after
+if-conversion); a scalar pass scatters the forces in the listed order.  The arithmetic of each
+contact and the order of every sum are those of a pair-by-pair loop, so results are the same
+bits.
 """
 import math
 
@@ -102,19 +110,197 @@ def rolling_update(mx, my, mz, dtx, dty, dtz, nx, ny, nz, b1, b2, ks, R1, R2, e1
     return mx, my, mz
 
 
+#: contacts per batch; 64 keeps the batch's fields (SCRATCH doubles) in a 32 KiB L1 cache
+BATCH = 64
+# inputs of a contact (field f of batch slot k lives at f * BATCH + k)
+(_DX, _DY, _DZ, _RI, _RJ, _DVX, _DVY, _DVZ, _EX, _EY, _EZ, _WSX, _WSY, _WSZ, _SX, _SY, _SZ,
+ _NPX, _NPY, _NPZ, _E1, _NU1, _E2, _NU2, _TPH, _ROLL, _MX, _MY, _MZ, _DWX, _DWY, _DWZ,
+ _B1, _B2, _H1, _H2,
+ # outputs
+ _ONX, _ONY, _ONZ, _OSX, _OSY, _OSZ, _OFX, _OFY, _OFZ, _OQX, _OQY, _OQZ, _OTX, _OTY, _OTZ,
+ _OMX, _OMY, _OMZ, _OKS, _OFN, _OSP, _NFIELD) = range(58)
+#: doubles of scratch per chunk (one batch block)
+SCRATCH = _NFIELD * BATCH
+
+
+@njit(**JIT, inline="always")
+def _f(field, k):
+    return field * BATCH + k
+
+
+@njit(**JIT)
+def _law(nb, b, dt, stiff_mode, kn_c, ks_c, reproject):
+    """The contact law over batch slots 0..nb-1 of block ``b`` (paper eqs 1-4): reads the
+    gathered inputs, writes the outputs.  One expression per
+    quantity, as in a pair-by-pair loop, so that every result has the same bits."""
+    for k in range(nb):
+        dx = b[_f(_DX, k)]
+        dy = b[_f(_DY, k)]
+        dz = b[_f(_DZ, k)]
+        ri = b[_f(_RI, k)]
+        rj = b[_f(_RJ, k)]
+        rsum = ri + rj
+        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+        inv = 1.0 / dist
+        nx = dx * inv
+        ny = dy * inv
+        nz = dz * inv
+        U = rsum - dist
+        kn, ks = stiffness(stiff_mode, kn_c, ks_c, b[_f(_E1, k)], b[_f(_NU1, k)], ri,
+                           b[_f(_E2, k)], b[_f(_NU2, k)], rj)
+        npx = b[_f(_NPX, k)]
+        npy = b[_f(_NPY, k)]
+        npz = b[_f(_NPZ, k)]
+        spin = 0.5 * dt * (b[_f(_WSX, k)] * npx + b[_f(_WSY, k)] * npy + b[_f(_WSZ, k)] * npz)
+        # a new contact was gathered with a zero history, which rotate_history keeps zero
+        sx, sy, sz = rotate_history(b[_f(_SX, k)], b[_f(_SY, k)], b[_f(_SZ, k)], npx, npy, npz,
+                                    nx, ny, nz, spin, reproject)
+        b[_f(_ONX, k)] = nx
+        b[_f(_ONY, k)] = ny
+        b[_f(_ONZ, k)] = nz
+        # relative velocity at the contact (objective form, YADE avoidGranularRatcheting)
+        alpha = rsum * inv
+        cx, cy, cz = cross(b[_f(_EX, k)], b[_f(_EY, k)], b[_f(_EZ, k)], nx, ny, nz)
+        vrx = alpha * b[_f(_DVX, k)] - cx
+        vry = alpha * b[_f(_DVY, k)] - cy
+        vrz = alpha * b[_f(_DVZ, k)] - cz
+        fn = kn * U
+        sx, sy, sz = shear_update(sx, sy, sz, vrx, vry, vrz, nx, ny, nz, ks, dt,
+                                  b[_f(_TPH, k)] * fn)
+        b[_f(_OSX, k)] = sx
+        b[_f(_OSY, k)] = sy
+        b[_f(_OSZ, k)] = sz
+        b[_f(_OFX, k)] = fn * nx + sx
+        b[_f(_OFY, k)] = fn * ny + sy
+        b[_f(_OFZ, k)] = fn * nz + sz
+        # torques about the member centres: T_i = -(r_i - U/2) n x fs, T_j likewise
+        qx, qy, qz = cross(nx, ny, nz, sx, sy, sz)
+        ai = -(ri - 0.5 * U)
+        aj = -(rj - 0.5 * U)
+        b[_f(_OQX, k)] = ai * qx
+        b[_f(_OQY, k)] = ai * qy
+        b[_f(_OQZ, k)] = ai * qz
+        tjx = aj * qx
+        tjy = aj * qy
+        tjz = aj * qz
+        b[_f(_OTX, k)] = tjx
+        b[_f(_OTY, k)] = tjy
+        b[_f(_OTZ, k)] = tjz
+        # for _roll_law
+        b[_f(_OKS, k)] = ks
+        b[_f(_OFN, k)] = fn
+        b[_f(_OSP, k)] = spin
+
+
+@njit(**JIT)
+def _roll_law(nb, b, dt, reproject):
+    """The rolling moments of batch slots 0..nb-1 (after :func:`_law`, whose normal, K_s,
+    F_n and spin it reads); adds the moment to the torque on j where the pair rolls."""
+    for k in range(nb):
+        nx = b[_f(_ONX, k)]
+        ny = b[_f(_ONY, k)]
+        nz = b[_f(_ONZ, k)]
+        mx_, my_, mz_ = rotate_history(b[_f(_MX, k)], b[_f(_MY, k)], b[_f(_MZ, k)],
+                                       b[_f(_NPX, k)], b[_f(_NPY, k)], b[_f(_NPZ, k)],
+                                       nx, ny, nz, b[_f(_OSP, k)], reproject)
+        mx_, my_, mz_ = rolling_update(mx_, my_, mz_, b[_f(_DWX, k)] * dt,
+                                       b[_f(_DWY, k)] * dt, b[_f(_DWZ, k)] * dt, nx, ny, nz,
+                                       b[_f(_B1, k)], b[_f(_B2, k)], b[_f(_OKS, k)],
+                                       b[_f(_RI, k)], b[_f(_RJ, k)], b[_f(_H1, k)],
+                                       b[_f(_H2, k)], b[_f(_OFN, k)])
+        b[_f(_OMX, k)] = mx_
+        b[_f(_OMY, k)] = my_
+        b[_f(_OMZ, k)] = mz_
+        if b[_f(_ROLL, k)] != 0.0:
+            b[_f(_OTX, k)] += mx_
+            b[_f(_OTY, k)] += my_
+            b[_f(_OTZ, k)] += mz_
+
+
+@njit(**JIT, inline="always")
+def _scatter(nb, b, slot, c, state, fs, pn, mr, has_roll, f_buf, t_buf,
+             cur, fix, fiy, fiz, tix, tiy, tiz):
+    """Store the batch's histories and add its forces in the listed order.  The load on the
+    row's member i is summed over its contacts and added when the next row starts (carried
+    in cur, fi*, ti* across batches); returns the carried values."""
+    for k in range(nb):
+        p = slot[0, k]
+        i = slot[1, k]
+        j = slot[2, k]
+        if i != cur:
+            if cur >= 0:
+                f_buf[c, cur, 0] += fix
+                f_buf[c, cur, 1] += fiy
+                f_buf[c, cur, 2] += fiz
+                t_buf[c, cur, 0] += tix
+                t_buf[c, cur, 1] += tiy
+                t_buf[c, cur, 2] += tiz
+            cur = i
+            fix = 0.0
+            fiy = 0.0
+            fiz = 0.0
+            tix = 0.0
+            tiy = 0.0
+            tiz = 0.0
+        state[p] = 1
+        pn[p, 0] = b[_f(_ONX, k)]
+        pn[p, 1] = b[_f(_ONY, k)]
+        pn[p, 2] = b[_f(_ONZ, k)]
+        fs[p, 0] = b[_f(_OSX, k)]
+        fs[p, 1] = b[_f(_OSY, k)]
+        fs[p, 2] = b[_f(_OSZ, k)]
+        tix += b[_f(_OQX, k)]
+        tiy += b[_f(_OQY, k)]
+        tiz += b[_f(_OQZ, k)]
+        if has_roll and b[_f(_ROLL, k)] != 0.0:
+            mx_ = b[_f(_OMX, k)]
+            my_ = b[_f(_OMY, k)]
+            mz_ = b[_f(_OMZ, k)]
+            mr[p, 0] = mx_
+            mr[p, 1] = my_
+            mr[p, 2] = mz_
+            tix -= mx_
+            tiy -= my_
+            tiz -= mz_
+        Fx = b[_f(_OFX, k)]
+        Fy = b[_f(_OFY, k)]
+        Fz = b[_f(_OFZ, k)]
+        fix -= Fx
+        fiy -= Fy
+        fiz -= Fz
+        f_buf[c, j, 0] += Fx
+        f_buf[c, j, 1] += Fy
+        f_buf[c, j, 2] += Fz
+        t_buf[c, j, 0] += b[_f(_OTX, k)]
+        t_buf[c, j, 1] += b[_f(_OTY, k)]
+        t_buf[c, j, 2] += b[_f(_OTZ, k)]
+    return cur, fix, fiy, fiz, tix, tiy, tiz
+
+
 @njit(**JIT_PAR)
 def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
                 x, mv, mw, rad, mmat,
                 mat_E, mat_nu, tanphi, roll_on, roll_beta, roll_eta,
                 period, dt, stiff_mode, kn_c, ks_c, reproject,
-                f_buf, t_buf):
+                f_buf, t_buf, scratch, slots):
     """Contact forces of all listed pairs, accumulated per chunk into f_buf/t_buf (nchunk, N, 3).
 
-    chunk_rows (nchunk+1,) splits the rows (members i) into contiguous chunks.
+    chunk_rows (nchunk+1,) splits the rows (members i) into contiguous chunks; chunk c works
+    in scratch[c] (SCRATCH doubles) and slots[c] (3, BATCH) (pair, i, j of each batch slot).
     """
     nchunk = chunk_rows.shape[0] - 1
     has_roll = mr.shape[0] == fs.shape[0]
     for c in prange(nchunk):
+        b = scratch[c]
+        slot = slots[c]
+        nb = 0
+        cur = -1
+        fix = 0.0
+        fiy = 0.0
+        fiz = 0.0
+        tix = 0.0
+        tiy = 0.0
+        tiz = 0.0
         for i in range(chunk_rows[c], chunk_rows[c + 1]):
             p0 = row_start[i]
             p1 = row_start[i + 1]
@@ -132,12 +318,6 @@ def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
             vix = mv[i, 0]
             viy = mv[i, 1]
             viz = mv[i, 2]
-            fix = 0.0
-            fiy = 0.0
-            fiz = 0.0
-            tix = 0.0
-            tiy = 0.0
-            tiz = 0.0
             for p in range(p0, p1):
                 j = pj[p]
                 dx = min_image(x[j, 0] - xi, period[0])
@@ -145,8 +325,7 @@ def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
                 dz = min_image(x[j, 2] - zi, period[2])
                 rj = rad[j]
                 rsum = ri + rj
-                d2 = dx * dx + dy * dy + dz * dz
-                if d2 >= rsum * rsum:
+                if dx * dx + dy * dy + dz * dz >= rsum * rsum:
                     if state[p] != 0:
                         state[p] = 0
                         fs[p, 0] = 0.0
@@ -157,99 +336,73 @@ def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
                             mr[p, 1] = 0.0
                             mr[p, 2] = 0.0
                     continue
-                dist = math.sqrt(d2)
-                inv = 1.0 / dist
-                nx = dx * inv
-                ny = dy * inv
-                nz = dz * inv
-                U = rsum - dist
                 mj = mmat[j]
-                kn, ks = stiffness(stiff_mode, kn_c, ks_c, mat_E[mi], mat_nu[mi], ri,
-                                   mat_E[mj], mat_nu[mj], rj)
+                old = state[p] != 0
+                b[_f(_DX, nb)] = dx
+                b[_f(_DY, nb)] = dy
+                b[_f(_DZ, nb)] = dz
+                b[_f(_RI, nb)] = ri
+                b[_f(_RJ, nb)] = rj
+                b[_f(_DVX, nb)] = mv[j, 0] - vix
+                b[_f(_DVY, nb)] = mv[j, 1] - viy
+                b[_f(_DVZ, nb)] = mv[j, 2] - viz
                 wjx = mw[j, 0]
                 wjy = mw[j, 1]
                 wjz = mw[j, 2]
-                vjx = mv[j, 0]
-                vjy = mv[j, 1]
-                vjz = mv[j, 2]
-                roll = has_roll and roll_on[mi, mj]
-                if state[p] == 0:
-                    state[p] = 1
-                    sx = 0.0
-                    sy = 0.0
-                    sz = 0.0
-                    mx_ = 0.0
-                    my_ = 0.0
-                    mz_ = 0.0
-                else:
-                    npx = pn[p, 0]
-                    npy = pn[p, 1]
-                    npz = pn[p, 2]
-                    spin = 0.5 * dt * ((wix + wjx) * npx + (wiy + wjy) * npy + (wiz + wjz) * npz)
-                    sx, sy, sz = rotate_history(fs[p, 0], fs[p, 1], fs[p, 2], npx, npy, npz,
-                                                nx, ny, nz, spin, reproject)
-                    if roll:
-                        mx_, my_, mz_ = rotate_history(mr[p, 0], mr[p, 1], mr[p, 2], npx, npy,
-                                                       npz, nx, ny, nz, spin, reproject)
-                    else:
-                        mx_ = 0.0
-                        my_ = 0.0
-                        mz_ = 0.0
-                pn[p, 0] = nx
-                pn[p, 1] = ny
-                pn[p, 2] = nz
-                # relative velocity at the contact (objective form, YADE avoidGranularRatcheting)
-                alpha = rsum * inv
-                cx, cy, cz = cross(ri * wix + rj * wjx, ri * wiy + rj * wjy, ri * wiz + rj * wjz,
-                                   nx, ny, nz)
-                vrx = alpha * (vjx - vix) - cx
-                vry = alpha * (vjy - viy) - cy
-                vrz = alpha * (vjz - viz) - cz
-                fn = kn * U
-                sx, sy, sz = shear_update(sx, sy, sz, vrx, vry, vrz, nx, ny, nz, ks, dt,
-                                          tanphi[mi, mj] * fn)
-                fs[p, 0] = sx
-                fs[p, 1] = sy
-                fs[p, 2] = sz
-                Fx = fn * nx + sx
-                Fy = fn * ny + sy
-                Fz = fn * nz + sz
-                # torques about the member centres: T_i = -(r_i - U/2) n x fs, T_j likewise
-                qx, qy, qz = cross(nx, ny, nz, sx, sy, sz)
-                ai = -(ri - 0.5 * U)
-                aj = -(rj - 0.5 * U)
-                tjx = aj * qx
-                tjy = aj * qy
-                tjz = aj * qz
-                tix += ai * qx
-                tiy += ai * qy
-                tiz += ai * qz
-                if roll:
-                    mx_, my_, mz_ = rolling_update(mx_, my_, mz_, (wjx - wix) * dt, (wjy - wiy) * dt,
-                                                   (wjz - wiz) * dt, nx, ny, nz, roll_beta[mi],
-                                                   roll_beta[mj], ks, ri, rj, roll_eta[mi],
-                                                   roll_eta[mj], fn)
-                    mr[p, 0] = mx_
-                    mr[p, 1] = my_
-                    mr[p, 2] = mz_
-                    tjx += mx_
-                    tjy += my_
-                    tjz += mz_
-                    tix -= mx_
-                    tiy -= my_
-                    tiz -= mz_
-                fix -= Fx
-                fiy -= Fy
-                fiz -= Fz
-                f_buf[c, j, 0] += Fx
-                f_buf[c, j, 1] += Fy
-                f_buf[c, j, 2] += Fz
-                t_buf[c, j, 0] += tjx
-                t_buf[c, j, 1] += tjy
-                t_buf[c, j, 2] += tjz
-            f_buf[c, i, 0] += fix
-            f_buf[c, i, 1] += fiy
-            f_buf[c, i, 2] += fiz
-            t_buf[c, i, 0] += tix
-            t_buf[c, i, 1] += tiy
-            t_buf[c, i, 2] += tiz
+                b[_f(_EX, nb)] = ri * wix + rj * wjx
+                b[_f(_EY, nb)] = ri * wiy + rj * wjy
+                b[_f(_EZ, nb)] = ri * wiz + rj * wjz
+                b[_f(_WSX, nb)] = wix + wjx
+                b[_f(_WSY, nb)] = wiy + wjy
+                b[_f(_WSZ, nb)] = wiz + wjz
+                b[_f(_SX, nb)] = fs[p, 0] if old else 0.0
+                b[_f(_SY, nb)] = fs[p, 1] if old else 0.0
+                b[_f(_SZ, nb)] = fs[p, 2] if old else 0.0
+                b[_f(_NPX, nb)] = pn[p, 0]
+                b[_f(_NPY, nb)] = pn[p, 1]
+                b[_f(_NPZ, nb)] = pn[p, 2]
+                if stiff_mode != 1:
+                    b[_f(_E1, nb)] = mat_E[mi]
+                    b[_f(_NU1, nb)] = mat_nu[mi]
+                    b[_f(_E2, nb)] = mat_E[mj]
+                    b[_f(_NU2, nb)] = mat_nu[mj]
+                b[_f(_TPH, nb)] = tanphi[mi, mj]
+                if has_roll:
+                    roll = roll_on[mi, mj]
+                    b[_f(_ROLL, nb)] = 1.0 if roll else 0.0
+                    b[_f(_MX, nb)] = mr[p, 0] if old and roll else 0.0
+                    b[_f(_MY, nb)] = mr[p, 1] if old and roll else 0.0
+                    b[_f(_MZ, nb)] = mr[p, 2] if old and roll else 0.0
+                    b[_f(_DWX, nb)] = wjx - wix
+                    b[_f(_DWY, nb)] = wjy - wiy
+                    b[_f(_DWZ, nb)] = wjz - wiz
+                    b[_f(_B1, nb)] = roll_beta[mi]
+                    b[_f(_B2, nb)] = roll_beta[mj]
+                    b[_f(_H1, nb)] = roll_eta[mi]
+                    b[_f(_H2, nb)] = roll_eta[mj]
+                slot[0, nb] = p
+                slot[1, nb] = i
+                slot[2, nb] = j
+                nb += 1
+                if nb == BATCH:
+                    _law(nb, b, dt, stiff_mode, kn_c, ks_c, reproject)
+                    if has_roll:
+                        _roll_law(nb, b, dt, reproject)
+                    cur, fix, fiy, fiz, tix, tiy, tiz = _scatter(
+                        nb, b, slot, c, state, fs, pn, mr, has_roll, f_buf, t_buf,
+                        cur, fix, fiy, fiz, tix, tiy, tiz)
+                    nb = 0
+        if nb > 0:
+            _law(nb, b, dt, stiff_mode, kn_c, ks_c, reproject)
+            if has_roll:
+                _roll_law(nb, b, dt, reproject)
+            cur, fix, fiy, fiz, tix, tiy, tiz = _scatter(
+                nb, b, slot, c, state, fs, pn, mr, has_roll, f_buf, t_buf,
+                cur, fix, fiy, fiz, tix, tiy, tiz)
+        if cur >= 0:
+            f_buf[c, cur, 0] += fix
+            f_buf[c, cur, 1] += fiy
+            f_buf[c, cur, 2] += fiz
+            t_buf[c, cur, 0] += tix
+            t_buf[c, cur, 1] += tiy
+            t_buf[c, cur, 2] += tiz

@@ -87,7 +87,7 @@ def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock, timers):
                     M.x, M.v, M.w, M.rad, M.mat,
                     C.E, C.nu, C.tanphi, C.roll_on, C.roll_beta, C.roll_eta,
                     S.period, dt, C.stiff_mode, C.kn, C.ks, C.reproject,
-                    BUF.f, BUF.t)
+                    BUF.f, BUF.t, BUF.scratch, BUF.slots)
         if timed:
             c1 = cycles()
             timers[0] += c1 - c0
