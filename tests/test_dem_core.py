@@ -346,8 +346,11 @@ def test_batched_pair_kernel_equals_the_law_pair_by_pair(threads):
 
 
 @pytest.mark.parametrize("period", [(0, 0, 0), (0, 3e-3, 0), (3e-3, 3e-3, 3e-3)])
-def test_neighbour_list_equals_brute_force(period):
-    from dem.kernels.neighbours import brute_force_pairs, build_pairs
+@pytest.mark.parametrize("skin", [3e-5, 2.5e-4])
+def test_neighbour_list_equals_brute_force(period, skin):
+    """The list is exact: the one-pass build (rows of at most CAP neighbours) and, with the
+    large skin, the two-pass build its longer rows need."""
+    from dem.kernels.neighbours import CAP, brute_force_pairs, build_pairs
 
     rng = np.random.default_rng(7)
     n = 1500
@@ -355,8 +358,8 @@ def test_neighbour_list_equals_brute_force(period):
     rad = rng.uniform(0.5e-4, 1.5e-4, n)
     body = np.arange(n) // 2  # pairs of members share a body (clump-like): excluded
     period = np.array(period, float)
-    skin = 3e-5
     rs, pj = build_pairs(x, rad, body, period, skin, 2 * rad.max() + skin)
+    assert (np.diff(rs).max() > CAP) == (skin > 1e-4)  # which build ran
     bi, bj = brute_force_pairs(x, rad, body, period, skin)
     got = sorted(zip(np.repeat(np.arange(n), np.diff(rs)).tolist(), pj.tolist()))
     assert got == sorted(zip(bi.tolist(), bj.tolist()))

@@ -5,6 +5,9 @@ below the skin: |x_j - x_i| < r_i + r_j + skin (minimum image in periodic
 directions).  The list is rebuilt when the largest member displacement since the
 last build exceeds skin/2.  Contact history is carried across rebuilds by a
 two-pointer merge of the old and new rows (both sorted by j).
+
+One pass over the cells finds each row's neighbours and keeps up to ``CAP`` of them; only
+when a row has more does a second pass write the rows in place.
 """
 import math
 
@@ -92,10 +95,36 @@ def _stencil(n, periodic):
     return np.array([-1, 0, 1], dtype=np.int64)
 
 
+#: neighbours j > i a row may have for the one-pass build (more: a second pass)
+CAP = 32
+
+
+@njit(**JIT, inline="always")
+def _sort_row(a, s, e):
+    """Insertion sort of a[s:e] (rows are short)."""
+    for k in range(s + 1, e):
+        v = a[k]
+        b = k - 1
+        while b >= s and a[b] > v:
+            a[b + 1] = a[b]
+            b -= 1
+        a[b + 1] = v
+
+
+@njit(**JIT_PAR)
+def _copy_rows(first, row_start, pj):
+    for i in prange(row_start.shape[0] - 1):
+        s = row_start[i]
+        for k in range(row_start[i + 1] - s):
+            pj[s + k] = first[i, k]
+        _sort_row(pj, s, row_start[i + 1])
+
+
 @njit(**JIT_PAR)
 def _pairs_pass(x, rad, body, period, skin, origin, ncell, cell_start, cell_members, cell_of,
-                row_count, out_j, row_start, fill):
-    """fill=False: count neighbours j > i per row; fill=True: write them (rows then sorted)."""
+                row_count, out_j, row_start, fill, first):
+    """fill=False: count the neighbours j > i of each row and write the first ``CAP`` of them
+    to first[i]; fill=True: write them all at row_start[i] in out_j (rows then sorted)."""
     n = x.shape[0]
     sx = _stencil(ncell[0], period[0] > 0.0)
     sy = _stencil(ncell[1], period[1] > 0.0)
@@ -131,9 +160,13 @@ def _pairs_pass(x, rad, body, period, skin, origin, ncell, cell_start, cell_memb
                     elif jz < 0 or jz >= ncell[2]:
                         continue
                     cj = (jx * ncell[1] + jy) * ncell[2] + jz
-                    for q in range(cell_start[cj], cell_start[cj + 1]):
+                    # a cell lists its members in ascending order: visit only j > i
+                    q0 = cell_start[cj]
+                    for q in range(cell_start[cj + 1] - 1, q0 - 1, -1):
                         j = cell_members[q]
-                        if j <= i or body[j] == bi:
+                        if j <= i:
+                            break
+                        if body[j] == bi:
                             continue
                         dx = min_image(x[j, 0] - xi, period[0])
                         dy = min_image(x[j, 1] - yi, period[1])
@@ -143,17 +176,11 @@ def _pairs_pass(x, rad, body, period, skin, origin, ncell, cell_start, cell_memb
                             if fill:
                                 out_j[pos] = j
                                 pos += 1
+                            elif cnt < CAP:
+                                first[i, cnt] = j
                             cnt += 1
         if fill:
-            # insertion sort of the row by j (rows are short)
-            s = row_start[i]
-            for a in range(s + 1, s + cnt):
-                v = out_j[a]
-                b = a - 1
-                while b >= s and out_j[b] > v:
-                    out_j[b + 1] = out_j[b]
-                    b -= 1
-                out_j[b + 1] = v
+            _sort_row(out_j, row_start[i], row_start[i] + cnt)
         else:
             row_count[i] = cnt
 
@@ -166,15 +193,20 @@ def build_pairs(x, rad, body, period, skin, h):
     origin, size, ncell = grid_shape(x, nan3, nan3, period, h)
     cell_start, cell_members, cell_of = bin_members(x, origin, size, ncell, period)
     row_count = np.zeros(n, dtype=np.int64)
-    dummy = np.zeros(1, dtype=np.int64)
+    first = np.empty((n, CAP), dtype=np.int32)
     row_start = np.zeros(n + 1, dtype=np.int64)
     _pairs_pass(x, rad, body, period, skin, origin, ncell, cell_start, cell_members, cell_of,
-                row_count, dummy, row_start, False)
+                row_count, first[0], row_start, False, first)
+    most = 0
     for i in range(n):
         row_start[i + 1] = row_start[i] + row_count[i]
+        most = max(most, row_count[i])
     pj = np.empty(row_start[n], dtype=np.int64)
-    _pairs_pass(x, rad, body, period, skin, origin, ncell, cell_start, cell_members, cell_of,
-                row_count, pj, row_start, True)
+    if most <= CAP:
+        _copy_rows(first, row_start, pj)
+    else:
+        _pairs_pass(x, rad, body, period, skin, origin, ncell, cell_start, cell_members,
+                    cell_of, row_count, pj, row_start, True, first)
     return row_start, pj
 
 
