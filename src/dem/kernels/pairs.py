@@ -131,8 +131,8 @@ def _f(field, k):
 @njit(**JIT)
 def _law(nb, b, dt, stiff_mode, kn_c, ks_c, reproject):
     """The contact law over batch slots 0..nb-1 of block ``b`` (paper eqs 1-4): reads the
-    gathered inputs, writes the outputs.  One expression per
-    quantity, as in a pair-by-pair loop, so that every result has the same bits."""
+    gathered inputs, writes the outputs.  One expression per quantity, as in a pair-by-pair
+    loop, so that every result has the same bits."""
     for k in range(nb):
         dx = b[_f(_DX, k)]
         dy = b[_f(_DY, k)]
