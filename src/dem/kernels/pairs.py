@@ -23,7 +23,7 @@ import math
 from numba import njit, prange
 
 from . import JIT, JIT_PAR
-from .vec import cross, min_image
+from .vec import add_load, cross, min_image
 
 
 @njit(**JIT, inline="always")
@@ -229,12 +229,7 @@ def _scatter(nb, b, slot, c, state, fs, pn, mr, has_roll, f_buf, t_buf,
         j = slot[2, k]
         if i != cur:
             if cur >= 0:
-                f_buf[c, cur, 0] += fix
-                f_buf[c, cur, 1] += fiy
-                f_buf[c, cur, 2] += fiz
-                t_buf[c, cur, 0] += tix
-                t_buf[c, cur, 1] += tiy
-                t_buf[c, cur, 2] += tiz
+                add_load(f_buf, t_buf, c, cur, fix, fiy, fiz, tix, tiy, tiz)
             cur = i
             fix = 0.0
             fiy = 0.0
@@ -268,13 +263,21 @@ def _scatter(nb, b, slot, c, state, fs, pn, mr, has_roll, f_buf, t_buf,
         fix -= Fx
         fiy -= Fy
         fiz -= Fz
-        f_buf[c, j, 0] += Fx
-        f_buf[c, j, 1] += Fy
-        f_buf[c, j, 2] += Fz
-        t_buf[c, j, 0] += b[_f(_OTX, k)]
-        t_buf[c, j, 1] += b[_f(_OTY, k)]
-        t_buf[c, j, 2] += b[_f(_OTZ, k)]
+        add_load(f_buf, t_buf, c, j, Fx, Fy, Fz,
+                 b[_f(_OTX, k)], b[_f(_OTY, k)], b[_f(_OTZ, k)])
     return cur, fix, fiy, fiz, tix, tiy, tiz
+
+
+@njit(**JIT, inline="always")
+def _run_batch(nb, b, slot, c, dt, stiff_mode, kn_c, ks_c, reproject, state, fs, pn, mr,
+               has_roll, f_buf, t_buf, cur, fix, fiy, fiz, tix, tiy, tiz):
+    """Evaluate the batch's contact law (and rolling moments) and scatter it; returns the
+    carried row load of :func:`_scatter`."""
+    _law(nb, b, dt, stiff_mode, kn_c, ks_c, reproject)
+    if has_roll:
+        _roll_law(nb, b, dt, reproject)
+    return _scatter(nb, b, slot, c, state, fs, pn, mr, has_roll, f_buf, t_buf,
+                    cur, fix, fiy, fiz, tix, tiy, tiz)
 
 
 @njit(**JIT_PAR)
@@ -385,24 +388,13 @@ def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
                 slot[2, nb] = j
                 nb += 1
                 if nb == BATCH:
-                    _law(nb, b, dt, stiff_mode, kn_c, ks_c, reproject)
-                    if has_roll:
-                        _roll_law(nb, b, dt, reproject)
-                    cur, fix, fiy, fiz, tix, tiy, tiz = _scatter(
-                        nb, b, slot, c, state, fs, pn, mr, has_roll, f_buf, t_buf,
-                        cur, fix, fiy, fiz, tix, tiy, tiz)
+                    cur, fix, fiy, fiz, tix, tiy, tiz = _run_batch(
+                        nb, b, slot, c, dt, stiff_mode, kn_c, ks_c, reproject, state, fs, pn,
+                        mr, has_roll, f_buf, t_buf, cur, fix, fiy, fiz, tix, tiy, tiz)
                     nb = 0
         if nb > 0:
-            _law(nb, b, dt, stiff_mode, kn_c, ks_c, reproject)
-            if has_roll:
-                _roll_law(nb, b, dt, reproject)
-            cur, fix, fiy, fiz, tix, tiy, tiz = _scatter(
-                nb, b, slot, c, state, fs, pn, mr, has_roll, f_buf, t_buf,
-                cur, fix, fiy, fiz, tix, tiy, tiz)
+            cur, fix, fiy, fiz, tix, tiy, tiz = _run_batch(
+                nb, b, slot, c, dt, stiff_mode, kn_c, ks_c, reproject, state, fs, pn,
+                mr, has_roll, f_buf, t_buf, cur, fix, fiy, fiz, tix, tiy, tiz)
         if cur >= 0:
-            f_buf[c, cur, 0] += fix
-            f_buf[c, cur, 1] += fiy
-            f_buf[c, cur, 2] += fiz
-            t_buf[c, cur, 0] += tix
-            t_buf[c, cur, 1] += tiy
-            t_buf[c, cur, 2] += tiz
+            add_load(f_buf, t_buf, c, cur, fix, fiy, fiz, tix, tiy, tiz)

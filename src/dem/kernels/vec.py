@@ -15,6 +15,18 @@ def cross(ax, ay, az, bx, by, bz):
 
 
 @njit(**JIT, inline="always")
+def add_load(f_buf, t_buf, c, k, fx, fy, fz, tx, ty, tz):
+    """Add a force (fx, fy, fz) and a torque (tx, ty, tz) to row k of chunk c of the
+    per-chunk load buffers f_buf, t_buf (nchunk, n, 3)."""
+    f_buf[c, k, 0] += fx
+    f_buf[c, k, 1] += fy
+    f_buf[c, k, 2] += fz
+    t_buf[c, k, 0] += tx
+    t_buf[c, k, 1] += ty
+    t_buf[c, k, 2] += tz
+
+
+@njit(**JIT, inline="always")
 def sgn(x):
     """sign with sgn(0) = 0 (so a body at rest is not damped) and sgn(NaN) = 0.
 

@@ -31,7 +31,7 @@ from numba import njit, prange
 
 from . import JIT, JIT_PAR
 from .pairs import rolling_update, rotate_history, shear_update, stiffness
-from .vec import cross, min_image, wrap
+from .vec import add_load, cross, min_image, wrap
 
 NSLOT = 16
 MAXC = 24  # contacts considered per member per step (overflow flagged)
@@ -489,22 +489,12 @@ def wall_forces(chunk_r, rows, rstart, feat,
                 slot_rec[row, s_, 13] = Fy
                 slot_rec[row, s_, 14] = Fz
                 slot_rec[row, s_, 15] = U
-                f_buf[ch, k, 0] += Fx
-                f_buf[ch, k, 1] += Fy
-                f_buf[ch, k, 2] += Fz
-                t_buf[ch, k, 0] += tx
-                t_buf[ch, k, 1] += ty
-                t_buf[ch, k, 2] += tz
+                add_load(f_buf, t_buf, ch, k, Fx, Fy, Fz, tx, ty, tz)
                 # reaction on the wall (-F at c), torque about the wall's reference point
                 ccx = sc_geo[ch, a, 4] - w_origin[w, 0]
                 ccy = sc_geo[ch, a, 5] - w_origin[w, 1]
                 ccz = sc_geo[ch, a, 6] - w_origin[w, 2]
-                wf_buf[ch, w, 0] -= Fx
-                wf_buf[ch, w, 1] -= Fy
-                wf_buf[ch, w, 2] -= Fz
                 ux, uy, uz = cross(ccx, ccy, ccz, -Fx, -Fy, -Fz)
-                wt_buf[ch, w, 0] += ux
-                wt_buf[ch, w, 1] += uy
-                wt_buf[ch, w, 2] += uz
+                add_load(wf_buf, wt_buf, ch, w, -Fx, -Fy, -Fz, ux, uy, uz)
                 wk_buf[ch, w] += kn
                 wn_buf[ch, w] += 1.0
