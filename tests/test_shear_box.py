@@ -494,3 +494,22 @@ def test_box_lateral_walls_held_or_following_the_top(tmp_path, motion):
     e_core = core_void_ratio(load_specimen(tmp_path / motion))
     assert r["e0_core"] == pytest.approx(e_core, rel=1e-12)
     assert r["e0_core"] < stats["config"]["e0"]
+
+
+def test_runaway_in_the_preparation_saves_the_state_in_the_run_folder(tmp_path, monkeypatch):
+    """Not in the working directory (where it would be overwritten by the next case)."""
+    from dem.scenarios import shear_prep
+    from dem.system import SimulationError
+
+    def exploding_compact(sp, log):
+        s = sp.system
+        s.B.v[0] = 1e3 * s.S.vmax
+        s.run(5)
+
+    monkeypatch.setattr(shear_prep, "_compact", exploding_compact)
+    monkeypatch.chdir(tmp_path)
+    cfg = sb.make_config("tiny", Rn=1.0, model="spheres", overrides={"threads": 1})
+    with pytest.raises(SimulationError, match="failed_state.npz"):
+        sb.run_shear(cfg, tmp_path / "r", progress=False, log=lambda *a: None)
+    assert (tmp_path / "r" / "failed_state.npz").exists()
+    assert not (tmp_path / "failed_state.npz").exists()

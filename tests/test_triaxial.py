@@ -213,3 +213,21 @@ def test_e0_measure_core_stops_the_friction_ladder_on_the_core_void_ratio():
     assert core.trace[0]["e"] <= 0.68 < box.trace[0]["e"]
     assert [s["friction_deg"] for s in box.trace] == [3.0, 0.0]      # stalled above the band
     assert box.e0 > 0.68 and core.e0_core < core.e0
+
+
+def test_runaway_in_the_consolidation_saves_the_state_in_the_run_folder(tmp_path, monkeypatch):
+    from dem.system import SimulationError
+
+    def exploding_consolidate(self, log=print):
+        s = self.s
+        s.finalize()
+        s.B.v[0] = 1e3 * s.S.vmax
+        s.run(5)
+
+    monkeypatch.setattr(tx.Triaxial, "consolidate", exploding_consolidate)
+    monkeypatch.chdir(tmp_path)
+    cfg = tx.make_config("tiny", "spheres", 2e5, {"threads": 1})
+    with pytest.raises(SimulationError, match="failed_state.npz"):
+        tx.run_triaxial(cfg, tmp_path / "t", log=lambda *a: None, progress=False)
+    assert (tmp_path / "t" / "failed_state.npz").exists()
+    assert not (tmp_path / "failed_state.npz").exists()

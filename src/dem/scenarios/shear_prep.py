@@ -241,15 +241,19 @@ def _restore_test_materials(sp: Specimen):
             s.move_wall(sp.walls[name], (0, 0, -GAP_CLOSER_DROP))
 
 
-def prepare(cfg: ShearBoxConfig, log=print) -> Specimen:
+def prepare(cfg: ShearBoxConfig, log=print, fail_path=None) -> Specimen:
     """Growth compaction under sigma_n with reduced friction, then the test friction.
 
     The friction of grain-grain and grain-wall contacts steps down through
     ``cfg.prep_friction_levels`` until e <= e0 + e0_tol; the achieved e0 is reported.
+    ``fail_path``: where a runaway saves the last good state (default: ``System``'s,
+    failed_state.npz in the working directory).
     """
     t0 = time.time()
     sp = build_specimen(cfg)
     s = sp.system
+    if fail_path is not None:
+        s.fail_path = os.fspath(fail_path)
     s.finalize()
     servo_top(sp, max(PREP_VELOCITY_FACTOR * cfg.shear_velocity, PREP_VELOCITY_MIN))
     trace = _compact(sp, log)

@@ -396,7 +396,7 @@ class _Session:
             self.log(f"specimen from {src}: e0 = {sp.info['e0']:.4f}")
         else:
             self.log(f"preparing the specimen ({self.cfg.model}, R_n = {self.cfg.Rn}, {self.cfg.mode})")
-            sp = prepare(self.cfg, self.log)
+            sp = prepare(self.cfg, self.log, fail_path=self.path("failed_state.npz"))
             save_specimen(sp, self.folder)
         run = ShearRun(sp)
         run.start()

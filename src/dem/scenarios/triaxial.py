@@ -357,6 +357,7 @@ def run_triaxial(cfg: TriaxialConfig, folder, log=print, progress=True) -> dict:
     atomic_write_json(os.path.join(folder, "config.json"), resolved_config(cfg, config=cfg.to_dict()))
     t0 = time.time()
     tx = Triaxial(cfg)
+    tx.s.fail_path = os.path.join(folder, "failed_state.npz")  # a runaway's last good state
     tx.consolidate(log)
     prog, close = _progress_bar(cfg, progress)
     with History(os.path.join(folder, HISTORY_FILE), HISTORY_COLUMNS) as h:
