@@ -110,22 +110,27 @@ def rolling_update(mx, my, mz, dtx, dty, dtz, nx, ny, nz, b1, b2, ks, R1, R2, e1
     return mx, my, mz
 
 
-#: contacts per batch; 64 keeps the batch's fields (SCRATCH doubles) in a 32 KiB L1 cache
+#: contacts per batch; 64 keeps the batch's fields (SCRATCH doubles) in a 48 KiB L1 cache
 BATCH = 64
-# inputs of a contact (field f of batch slot k lives at f * BATCH + k)
+# inputs of a contact (field f of batch slot k lives at f * STRIDE + k)
 (_DX, _DY, _DZ, _RI, _RJ, _DVX, _DVY, _DVZ, _EX, _EY, _EZ, _WSX, _WSY, _WSZ, _SX, _SY, _SZ,
  _NPX, _NPY, _NPZ, _E1, _NU1, _E2, _NU2, _TPH, _ROLL, _MX, _MY, _MZ, _DWX, _DWY, _DWZ,
  _B1, _B2, _H1, _H2,
  # outputs
  _ONX, _ONY, _ONZ, _OSX, _OSY, _OSZ, _OFX, _OFY, _OFZ, _OQX, _OQY, _OQZ, _OTX, _OTY, _OTZ,
  _OMX, _OMY, _OMZ, _OKS, _OFN, _OSP, _NFIELD) = range(58)
-#: doubles of scratch per chunk (one batch block)
-SCRATCH = _NFIELD * BATCH
+#: doubles between consecutive fields of the block (see _f): BATCH + 8, not BATCH, so that
+#: the fields of one slot are not 512 bytes apart; with that power-of-two stride every eighth
+#: field shares the low 12 address bits (4K aliasing of loads against earlier stores) and
+#: the pair kernel took 2-4 % longer (10k reference packing, docs/engine.md)
+STRIDE = BATCH + 8
+#: doubles of scratch per chunk (one batch block, 33 KiB)
+SCRATCH = _NFIELD * STRIDE
 
 
 @njit(**JIT, inline="always")
 def _f(field, k):
-    return field * BATCH + k
+    return field * STRIDE + k
 
 
 @njit(**JIT)
