@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# One sitting of issue 19's side-by-side: dembc and LAMMPS alternated on the reference
+# packings of shared/anchors/speed (sphere-steps/s, one line per run).
+#
+#   benchmarks/speed_sitting.sh            # 10k x 3 and 100k x 2 on 1 thread / rank, then 2
+#   REPS10=2 REPS100=1 THREADS="1" benchmarks/speed_sitting.sh
+#
+# Needs LAMMPS (apt-get install lammps) for its lines; the dembc lines run without it.
+# Report ratios of neighbouring lines only: the machine is shared and absolute figures drift.
+set -euo pipefail
+ROOT=$(cd "$(dirname "$0")/.." && pwd)
+ANCHORS=${ANCHORS:-$ROOT/../shared/anchors/speed}
+PY=${PY:-$ROOT/.venv/bin/python}
+REPS10=${REPS10:-3}
+REPS100=${REPS100:-2}
+THREADS=${THREADS:-"1 2"}
+export WORK=${WORK:-/tmp/dem_speed_bench}
+have_lmp=0; command -v lmp >/dev/null && have_lmp=1
+echo "# $(date -u +%FT%TZ) $(git -C "$ROOT" rev-parse --short HEAD) $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2)"
+for t in $THREADS; do
+  for n in 10000 100000; do
+    reps=$REPS10; steps=4000
+    [ "$n" = 100000 ] && reps=$REPS100 && steps=400
+    for ((k = 0; k < reps; k++)); do
+      if [ $have_lmp = 1 ]; then
+        echo "lammps $n $t $(cd "$ANCHORS" && ./run_bench.sh lammps "$n" "$t" 2>&1 | tail -1 | awk '{print $6}')"
+      fi
+      echo "dembc  $n $t $("$PY" "$ROOT/benchmarks/dem_throughput.py" --packing "$ANCHORS/packing_$n.txt" \
+            --steps $steps --threads "$t" 2>&1 | tail -1 | cut -d= -f2)"
+    done
+  done
+done
