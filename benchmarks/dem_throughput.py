@@ -3,7 +3,8 @@
 Dense periodic packing (x y z r in m, header line "# L <length>"), linear contacts with
 constant K_n = 1.5e5 N/m, K_s = 0.3 K_n, Coulomb limit tan 26 deg, dt = 3e-7 s,
 no gravity; 100 untimed settle steps, then M timed steps.  Like YADE's script it applies
-Cundall damping 0.08 (a few flops per sphere; LAMMPS/LIGGGHTS ran undamped).
+Cundall damping 0.08 by default; LAMMPS/LIGGGHTS run undamped, so ``--damping 0`` is their
+case exactly (the damping is 0.10 ms of a 2.3 ms step at 10k, docs/engine.md).
 
     python benchmarks/dem_throughput.py --packing packing_10000.txt --steps 4000 --threads 1
     python benchmarks/dem_throughput.py --packing packing_10000.txt --steps 2000 --clumps
@@ -47,11 +48,16 @@ def main(argv=None):
     ap.add_argument("--settle", type=int, default=100)
     ap.add_argument("--clumps", action="store_true", help="replace spheres by 4-sphere clumps")
     ap.add_argument("--dt", type=float, default=3.0e-7)
+    ap.add_argument("--damping", type=float, default=0.08,
+                    help="Cundall damping (YADE's case: 0.08; LAMMPS' and LIGGGHTS': 0)")
     ap.add_argument("--profile", action="store_true",
                     help="then run the timed steps again with the phase timers and print where the time goes")
     ap.add_argument("--cold", action="store_true",
                     help="compile into an empty Numba cache, so that compile_s is the full compilation")
     a = ap.parse_args(argv)
+    if not 0.0 <= a.damping < 1.0:
+        print(f"--damping {a.damping}: must be in [0, 1)", file=sys.stderr)
+        return 2
     if a.cold:
         import tempfile
 
@@ -66,7 +72,7 @@ def main(argv=None):
     kn = 1.5e5
     # clumps: the inscribed members start smaller than the spheres, so let the step follow
     # the P-wave estimate (0.5 dt_p); the cost per step does not depend on dt
-    s = System(period=(L, L, L), gravity=(0, 0, 0), damping=0.08, dt=None if a.clumps else a.dt,
+    s = System(period=(L, L, L), gravity=(0, 0, 0), damping=a.damping, dt=None if a.clumps else a.dt,
                contact=ContactModel("constant", kn=kn, ks=0.3 * kn), threads=a.threads)
     g = s.add_material(Material(friction_deg=26.0))
     x = np.mod(x, L)
@@ -91,7 +97,7 @@ def main(argv=None):
     t_loop = time.perf_counter() - t0
     z1 = 2.0 * np.count_nonzero(s.P.state) / s.n_bodies
     print(f"packing {a.packing}: {s.n_bodies} bodies, {n} member spheres, L = {L:.6g} m, "
-          f"threads {a.threads}, dt {s.dt:.3g} s")
+          f"threads {a.threads}, dt {s.dt:.3g} s, damping {a.damping:g}")
     print(f"setup {t_setup:.2f} s (includes compiling the list builders when cold); "
           f"settle {a.settle} steps {t_settle:.2f} s")
     print(f"compile_s={t_compile:.2f} ({'cold cache' if a.cold else 'cached unless sources changed'})")

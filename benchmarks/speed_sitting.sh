@@ -3,8 +3,10 @@
 # packings of shared/anchors/speed (sphere-steps/s, one line per run).
 #
 #   benchmarks/speed_sitting.sh            # 10k x 3 and 100k x 2 on 1 thread / rank, then 2
-#   REPS10=2 REPS100=1 THREADS="1" benchmarks/speed_sitting.sh
+#   REPS10=2 REPS100=1 THREADS="1" DAMPINGS="0" benchmarks/speed_sitting.sh
 #
+# dembc runs once per damping in DAMPINGS (default "0 0.08"): 0 is LAMMPS' case exactly
+# (undamped), 0.08 YADE's (Cundall damping).
 # Needs LAMMPS (apt-get install lammps) for its lines; the dembc lines run without it.
 # Report ratios of neighbouring lines only: the machine is shared and absolute figures drift.
 set -euo pipefail
@@ -14,6 +16,7 @@ PY=${PY:-$ROOT/.venv/bin/python}
 REPS10=${REPS10:-3}
 REPS100=${REPS100:-2}
 THREADS=${THREADS:-"1 2"}
+DAMPINGS=${DAMPINGS:-"0 0.08"}
 export WORK=${WORK:-/tmp/dem_speed_bench}
 have_lmp=0; command -v lmp >/dev/null && have_lmp=1
 echo "# $(date -u +%FT%TZ) $(git -C "$ROOT" rev-parse --short HEAD) $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2)"
@@ -25,8 +28,10 @@ for t in $THREADS; do
       if [ $have_lmp = 1 ]; then
         echo "lammps $n $t $(cd "$ANCHORS" && ./run_bench.sh lammps "$n" "$t" 2>&1 | tail -1 | awk '{print $6}')"
       fi
-      echo "dembc  $n $t $("$PY" "$ROOT/benchmarks/dem_throughput.py" --packing "$ANCHORS/packing_$n.txt" \
-            --steps $steps --threads "$t" 2>&1 | tail -1 | cut -d= -f2)"
+      for dmp in $DAMPINGS; do
+        echo "dembc  $n $t $("$PY" "$ROOT/benchmarks/dem_throughput.py" --packing "$ANCHORS/packing_$n.txt" \
+              --steps $steps --threads "$t" --damping "$dmp" 2>&1 | tail -1 | cut -d= -f2) damping=$dmp"
+      done
     done
   done
 done
