@@ -75,9 +75,10 @@ def _pair_call(s, mod, hist):
 
 
 def _integrate_call(s):
-    from dem.kernels.integrate import integrate_spheres
+    from dem.kernels.integrate import integrate_spheres, inverse_inertia
 
     B, M, S, BUF = s.B, s.M, s.S, s.BUF
+    inverse_inertia(B.m, B.I, S.mass_scale, BUF.inv_m, BUF.inv_I)
     F, T = B.F.copy(), B.T.copy()
     state = [a.copy() for a in (B.x, B.v, B.w, B.u, B.theta)]
 
@@ -86,8 +87,8 @@ def _integrate_call(s):
             a[:] = a0
         BUF.f[0], BUF.t[0] = F, T
         t0 = time.perf_counter()
-        integrate_spheres(B.x, B.v, B.q, B.w, B.m, B.I, B.flag, B.theta, B.u, B.F, B.T, M.x0,
-                          BUF.f, BUF.t, S.gravity, S.dt, S.damping, S.mass_scale, S.period,
+        integrate_spheres(B.x, B.v, B.q, B.w, B.m, BUF.inv_m, BUF.inv_I, B.flag, B.theta, B.u,
+                          B.F, B.T, M.x0, BUF.f, BUF.t, S.gravity, S.dt, S.damping, S.period,
                           BUF.disp2, BUF.bad, S.vmax, S.sphere_q)
         return time.perf_counter() - t0
     return call

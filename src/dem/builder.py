@@ -351,7 +351,8 @@ def finalize(s) -> None:
     from .kernels.pairs import BATCH as PAIR_BATCH, SCRATCH as PAIR_SCRATCH
     s.BUF = Buffers(np.zeros((nch, nmem, 3)), np.zeros((nch, nmem, 3)),
                     np.zeros(nb), np.zeros(nb, np.int64),
-                    np.zeros((nch, PAIR_SCRATCH)), np.zeros((nch, 3, PAIR_BATCH), np.int64))
+                    np.zeros((nch, PAIR_SCRATCH)), np.zeros((nch, 3, PAIR_BATCH), np.int64),
+                    np.zeros(nb), np.zeros(nb))
     s._r_max = r_max
     s.G = wall_geometry(s.walls, s.period, r_max, s.S.skin)
     s.WS = wall_state(s.walls, keep["WS"] if keep is not None else None)

@@ -58,11 +58,12 @@ def _take_load(f_buf, t_buf, k):
 
 
 @njit(**JIT, inline="always")
-def _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, m, kinematic, gravity, dt, damping,
-               mass_scale, period, vmax):
+def _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, m, inv_m, kinematic, gravity, dt, damping,
+               period, vmax):
     """Body b's damped leapfrog translation (a kinematic body keeps its velocity); updates x
-    (wrapped), v, the unwrapped displacement u and the runaway flag; returns v^{n+1/2}."""
-    inv = 0.0 if kinematic else 1.0 / (m * mass_scale)
+    (wrapped), v, the unwrapped displacement u and the runaway flag; returns v^{n+1/2}.
+    ``inv_m`` = 1/(m s) (:func:`inverse_inertia`)."""
+    inv = 0.0 if kinematic else inv_m
     if kinematic:  # prescribed motion: velocities are kept
         ax = 0.0
         ay = 0.0
@@ -113,11 +114,11 @@ def _spin_sphere(qw, qx, qy, qz, wx, wy, wz, dt):
 
 
 @njit(**JIT, inline="always")
-def _rotate_sphere(bw, bq, bI, b, Tx, Ty, Tz, kinematic, dt, damping, mass_scale, sphere_q):
+def _rotate_sphere(bw, bq, inv_I, b, Tx, Ty, Tz, kinematic, dt, damping, sphere_q):
     """A spherical body's damped spin update dw = T/(I s) and, with ``sphere_q``, its
     orientation; returns (w^{n+1/2}, q^{n+1}) (a kinematic body keeps its spin; without
     ``sphere_q`` q is returned unchanged)."""
-    iI = 0.0 if kinematic else 1.0 / (bI[b, 0] * mass_scale)
+    iI = 0.0 if kinematic else inv_I
     aax = Tx * iI
     aay = Ty * iI
     aaz = Tz * iI
@@ -152,9 +153,18 @@ def _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt):
 
 
 @njit(**JIT_PAR)
-def integrate_spheres(bx, bv, bq, bw, bm, bI, bflag, btheta, bu, bF, bT, mx0,
-                      f_buf, t_buf, gravity, dt, damping, mass_scale, period,
-                      bdisp2, bbad, vmax, sphere_q):
+def inverse_inertia(bm, bI, mass_scale, inv_m, inv_I):
+    """inv_m = 1/(m s), inv_I = 1/(I_1 s) per body (s = mass_scale; I_1 is a sphere's moment
+    of inertia), so that the integration multiplies instead of dividing: the same values
+    as dividing in place, so the same bits.  Set once per call of the step loop."""
+    for b in prange(bm.shape[0]):
+        inv_m[b] = 1.0 / (bm[b] * mass_scale)
+        inv_I[b] = 1.0 / (bI[b, 0] * mass_scale)
+
+
+@njit(**JIT_PAR)
+def integrate_spheres(bx, bv, bq, bw, bm, inv_m, inv_I, bflag, btheta, bu, bF, bT, mx0,
+                      f_buf, t_buf, gravity, dt, damping, period, bdisp2, bbad, vmax, sphere_q):
     """:func:`integrate_bodies` for spheres only (the member arrays are the body arrays):
     sum the chunk loads (and zero the buffers), integrate, write bF/bT, bdisp2 and bbad."""
     for b in prange(bx.shape[0]):
@@ -166,10 +176,10 @@ def integrate_spheres(bx, bv, bq, bw, bm, bI, bflag, btheta, bu, bF, bT, mx0,
         bT[b, 1] = Ty
         bT[b, 2] = Tz
         kinematic = (bflag[b] & 2) != 0
-        _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, bm[b], kinematic, gravity, dt, damping,
-                   mass_scale, period, vmax)
-        wx, wy, wz, qw, qx, qy, qz = _rotate_sphere(bw, bq, bI, b, Tx, Ty, Tz, kinematic, dt,
-                                                    damping, mass_scale, sphere_q)
+        _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, bm[b], inv_m[b], kinematic, gravity, dt,
+                   damping, period, vmax)
+        wx, wy, wz, qw, qx, qy, qz = _rotate_sphere(bw, bq, inv_I[b], b, Tx, Ty, Tz, kinematic,
+                                                    dt, damping, sphere_q)
         _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt)
         ddx = min_image(bx[b, 0] - mx0[b, 0], period[0])
         ddy = min_image(bx[b, 1] - mx0[b, 1], period[1])
@@ -178,8 +188,8 @@ def integrate_spheres(bx, bv, bq, bw, bm, bI, bflag, btheta, bu, bF, bT, mx0,
 
 
 @njit(**JIT_PAR)
-def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bu, bF, bT,
-                     mx, mlev, mpb, mx0, mv, mw,
+def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, inv_m, inv_I, bflag, bfirst, btheta, bu, bF,
+                     bT, mx, mlev, mpb, mx0, mv, mw,
                      f_buf, t_buf, gravity, dt, damping, mass_scale, period,
                      bdisp2, bbad, vmax, sphere_q):
     """Sum member loads (and zero the buffers), integrate bodies, place members.
@@ -217,8 +227,8 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bu, bF, 
         bT[b, 2] = Tz
         flag = bflag[b]
         kinematic = (flag & 2) != 0
-        vx, vy, vz = _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, bm[b], kinematic, gravity, dt,
-                                damping, mass_scale, period, vmax)
+        vx, vy, vz = _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, bm[b], inv_m[b], kinematic,
+                                gravity, dt, damping, period, vmax)
         qw = bq[b, 0]
         qx = bq[b, 1]
         qy = bq[b, 2]
@@ -265,8 +275,8 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, bflag, bfirst, btheta, bu, bF, 
                                             qy + 0.5 * dt * dy_, qz + 0.5 * dt * dz_)
             wx, wy, wz = quat_rotate(qw, qx, qy, qz, ox, oy, oz)
         else:
-            wx, wy, wz, qw, qx, qy, qz = _rotate_sphere(bw, bq, bI, b, Tx, Ty, Tz, kinematic, dt,
-                                                        damping, mass_scale, sphere_q)
+            wx, wy, wz, qw, qx, qy, qz = _rotate_sphere(bw, bq, inv_I[b], b, Tx, Ty, Tz,
+                                                        kinematic, dt, damping, sphere_q)
         _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt)
         # place members rigidly; track displacement since the last list build
         dmax = 0.0

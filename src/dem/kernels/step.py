@@ -12,7 +12,7 @@ from numba import njit
 
 from . import JIT
 from .cycles import cycles
-from .integrate import integrate_bodies, integrate_spheres
+from .integrate import integrate_bodies, integrate_spheres, inverse_inertia
 from .pairs import pair_forces
 from .walls import wall_forces
 
@@ -81,6 +81,7 @@ def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock, timers):
     skin = S.skin
     dt = S.dt
     timed = timers.shape[0] > 0
+    inverse_inertia(B.m, B.I, S.mass_scale, BUF.inv_m, BUF.inv_I)
     c0 = cycles() if timed else 0
     for n in range(nsteps):
         pair_forces(P.chunk_rows, P.row_start, P.pj, P.state, P.fs, P.n, P.mr,
@@ -113,12 +114,12 @@ def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock, timers):
             timers[2] += c1 - c0
             c0 = c1
         if S.alias:
-            integrate_spheres(B.x, B.v, B.q, B.w, B.m, B.I, B.flag, B.theta, B.u, B.F, B.T, M.x0,
-                              BUF.f, BUF.t, S.gravity, dt, S.damping, S.mass_scale, S.period,
+            integrate_spheres(B.x, B.v, B.q, B.w, B.m, BUF.inv_m, BUF.inv_I, B.flag, B.theta, B.u,
+                              B.F, B.T, M.x0, BUF.f, BUF.t, S.gravity, dt, S.damping, S.period,
                               BUF.disp2, BUF.bad, S.vmax, S.sphere_q)
         else:
-            integrate_bodies(B.x, B.v, B.q, B.w, B.L, B.m, B.I, B.flag, B.first, B.theta, B.u,
-                             B.F, B.T, M.x, M.lever, M.pb, M.x0, M.v, M.w,
+            integrate_bodies(B.x, B.v, B.q, B.w, B.L, B.m, B.I, BUF.inv_m, BUF.inv_I, B.flag,
+                             B.first, B.theta, B.u, B.F, B.T, M.x, M.lever, M.pb, M.x0, M.v, M.w,
                              BUF.f, BUF.t, S.gravity, dt, S.damping, S.mass_scale, S.period,
                              BUF.disp2, BUF.bad, S.vmax, S.sphere_q)
         if timed:
