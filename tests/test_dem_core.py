@@ -634,3 +634,36 @@ def test_mesh_contact_continuous_across_the_periodic_seam(moving):
     assert rel.min() < 1e-4 and rel.max() > L - 1e-4  # the seam was crossed
     assert s.n_rebuilds <= 1  # ... between two builds
     assert np.allclose(fz, m * G, rtol=1e-3)
+
+
+def test_wrap_maps_into_the_period_with_the_values_of_the_plain_definition():
+    """kernels.vec.wrap (in-range fast path) against x - L floor(x / L) written out, on the
+    edge cases: the bounds, -0.0, one and several periods out, NaN, and L <= 0 (not
+    infinity: the step loop stops on a non-finite velocity first)."""
+    import math
+
+    from dem.kernels.vec import wrap
+
+    def reference(x, L):
+        if L <= 0.0:
+            return x
+        if x < 0.0:
+            x += L
+            if x < 0.0:
+                x -= L * math.floor(x / L)
+        elif x >= L:
+            x -= L
+            if x >= L:
+                x -= L * math.floor(x / L)
+        return 0.0 if (x >= L or x < 0.0) else x
+
+    L = 0.021423
+    xs = [0.0, -0.0, 1e-300, -1e-300, L, -L, L * (1 - 1e-16), 0.5 * L, 1.5 * L, -0.5 * L,
+          2.5 * L, -3.7 * L, 1e3 * L, -1e3 * L, math.nan]
+    for period in (L, 0.0, -1.0):
+        for x in xs:
+            got, want = wrap(x, period), reference(x, period)
+            assert (math.isnan(got) and math.isnan(want)) or \
+                (got == want and math.copysign(1, got) == math.copysign(1, want)), (x, period)
+            if period > 0 and math.isfinite(x):
+                assert 0.0 <= got < period

@@ -54,8 +54,14 @@ def min_image(d, L):
 
 @njit(**JIT, inline="always")
 def wrap(x, L):
-    """Wrap a coordinate into [0, L) (L <= 0: unchanged)."""
+    """Wrap a coordinate into [0, L) (L <= 0: unchanged).
+
+    The in-range test first: one predictable branch for nearly every call (the periodic wrap
+    was 0.08 ms of the 0.39 ms integration of 10k spheres; this path saves 0.03 ms of it,
+    docs/engine.md); the values are the same for every input."""
     if L > 0.0:
+        if x >= 0.0 and x < L:
+            return x
         if x < 0.0:
             x += L
             if x < 0.0:
