@@ -667,3 +667,19 @@ def test_wrap_maps_into_the_period_with_the_values_of_the_plain_definition():
                 (got == want and math.copysign(1, got) == math.copysign(1, want)), (x, period)
             if period > 0 and math.isfinite(x):
                 assert 0.0 <= got < period
+
+
+def test_damping_factor_is_one_minus_alpha_sign_to_the_bit():
+    """integrate._damp_factor picks 1 - alpha sgn(x) from its three values: the same doubles
+    as the product with sgn(0) = sgn(NaN) = 0 (eq 5; a body at rest is not damped)."""
+    import math
+
+    from dem.kernels.integrate import _damp_factor
+
+    def sgn(x):
+        return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
+
+    for alpha in (0.08, 0.3, 0.0, 1e-12):
+        for x in (1.0, -1.0, 0.0, -0.0, 1e-308, -1e-308, 3.7e5, math.nan, math.inf):
+            want = 1.0 - alpha * sgn(x)
+            assert _damp_factor(x, alpha) == want, (x, alpha)

@@ -24,12 +24,22 @@ import math
 from numba import njit, prange
 
 from . import JIT, JIT_PAR
-from .vec import cross, min_image, quat_mul, quat_normalize, quat_rotate, quat_rotate_inv, sgn, wrap
+from .vec import cross, min_image, quat_mul, quat_normalize, quat_rotate, quat_rotate_inv, wrap
+
+
+@njit(**JIT, inline="always")
+def _damp_factor(x, alpha):
+    """1 - alpha sgn(x), picked from its three values (1 - alpha, 1, 1 + alpha: the same
+    doubles as the product form) by two selects, not branches: the sign flips at random in a
+    moving packing (docs/engine.md, "Branch-free damping signs")."""
+    f = 1.0 + alpha if x < 0.0 else 1.0
+    return 1.0 - alpha if x > 0.0 else f
 
 
 @njit(**JIT, inline="always")
 def _damp(a, v, dt, alpha):
-    return a * (1.0 - alpha * sgn(a * (v + 0.5 * dt * a)))
+    """Cundall damping of one component (eq 5): a (1 - alpha sgn(a (v + a dt/2)))."""
+    return a * _damp_factor(a * (v + 0.5 * dt * a), alpha)
 
 
 @njit(**JIT, inline="always")
@@ -236,9 +246,9 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, inv_m, inv_I, bflag, bfirst, bt
         if (flag & 1) and not kinematic:
             # aspherical: damp the torque per global component with the current spin
             if damping > 0.0:
-                Tx *= 1.0 - damping * sgn(Tx * bw[b, 0])
-                Ty *= 1.0 - damping * sgn(Ty * bw[b, 1])
-                Tz *= 1.0 - damping * sgn(Tz * bw[b, 2])
+                Tx *= _damp_factor(Tx * bw[b, 0], damping)
+                Ty *= _damp_factor(Ty * bw[b, 1], damping)
+                Tz *= _damp_factor(Tz * bw[b, 2], damping)
             isc = 1.0 / mass_scale
             I1 = bI[b, 0]
             I2 = bI[b, 1]

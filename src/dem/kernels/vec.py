@@ -27,16 +27,6 @@ def add_load(f_buf, t_buf, c, k, fx, fy, fz, tx, ty, tz):
 
 
 @njit(**JIT, inline="always")
-def sgn(x):
-    """sign with sgn(0) = 0 (so a body at rest is not damped) and sgn(NaN) = 0.
-
-    Written as two selects, not branches: the sign of a damped body's a v flips at random
-    from step to step, and the mispredicted branches of the six signs per sphere cost 0.55 ms
-    of a 0.9 ms integration step on the 10k reference packing (docs/engine.md)."""
-    return (1.0 if x > 0.0 else 0.0) - (1.0 if x < 0.0 else 0.0)
-
-
-@njit(**JIT, inline="always")
 def min_image(d, L):
     """Minimum-image component for period L (L <= 0: not periodic)."""
     if L > 0.0:
