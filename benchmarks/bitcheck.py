@@ -53,15 +53,9 @@ def dump(path: str, packing: str) -> None:
                 print(f"{model} R_n = {rn}, {threads} thread(s): done", flush=True)
     if os.path.exists(packing):
         sys.path.insert(0, HERE)
-        from dem_throughput import read_packing
-        from dem.materials import ContactModel, Material
-        from dem.system import System
+        from dem_throughput import read_packing, reference_system
 
-        L, x, r = read_packing(packing)
-        kn = 1.5e5
-        s = System(period=(L, L, L), gravity=(0, 0, 0), damping=0.08, dt=3e-7,
-                   contact=ContactModel("constant", kn=kn, ks=0.3 * kn), threads=1)
-        s.add_spheres(np.mod(x, L), r, s.add_material(Material(friction_deg=26.0)))
+        s = reference_system(*read_packing(packing))
         s.run(300)
         _arrays(s, "packing10k", out)
         print("10k reference packing: done", flush=True)

@@ -40,6 +40,31 @@ def read_packing(path):
     return L, p[:, :3], p[:, 3]
 
 
+def reference_system(L, x, r, threads=1, damping=0.08, dt=3.0e-7, clumps=False):
+    """The anchors' reference case as a finalized dembc System: the packing (from
+    :func:`read_packing`) in its periodic cube, K_n = 1.5e5 N/m, K_s = 0.3 K_n, friction
+    26 deg, no gravity.  ``clumps``: every sphere replaced by the paper's 4-sphere clump of
+    the same volume (then dt follows the P-wave estimate: the inscribed members start
+    smaller than the spheres; the cost per step does not depend on dt)."""
+    import numpy as np
+
+    from dem.materials import ContactModel, Material
+    from dem.system import System
+
+    kn = 1.5e5
+    s = System(period=(L, L, L), gravity=(0, 0, 0), damping=damping, dt=None if clumps else dt,
+               contact=ContactModel("constant", kn=kn, ks=0.3 * kn), threads=threads)
+    g = s.add_material(Material(friction_deg=26.0))
+    x = np.mod(x, L)
+    if clumps:
+        from dem.packing import add_clumps_like
+        add_clumps_like(s, x, 2 * r, g, seed=1)
+    else:
+        s.add_spheres(x, r, g)
+    s.finalize()
+    return s
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--packing", required=True)
@@ -64,24 +89,9 @@ def main(argv=None):
         os.environ["NUMBA_CACHE_DIR"] = tempfile.mkdtemp(prefix="dembc-cold-")
     import numpy as np
 
-    from dem.materials import ContactModel, Material
-    from dem.system import System
-
     L, x, r = read_packing(a.packing)
     t0 = time.perf_counter()
-    kn = 1.5e5
-    # clumps: the inscribed members start smaller than the spheres, so let the step follow
-    # the P-wave estimate (0.5 dt_p); the cost per step does not depend on dt
-    s = System(period=(L, L, L), gravity=(0, 0, 0), damping=a.damping, dt=None if a.clumps else a.dt,
-               contact=ContactModel("constant", kn=kn, ks=0.3 * kn), threads=a.threads)
-    g = s.add_material(Material(friction_deg=26.0))
-    x = np.mod(x, L)
-    if a.clumps:
-        from dem.packing import add_clumps_like
-        add_clumps_like(s, x, 2 * r, g, seed=1)
-    else:
-        s.add_spheres(x, r, g)
-    s.finalize()
+    s = reference_system(L, x, r, threads=a.threads, damping=a.damping, dt=a.dt, clumps=a.clumps)
     t_setup = time.perf_counter() - t0
     t0 = time.perf_counter()
     s.run(1)  # compiles the step loop (or loads it from the cache)

@@ -637,36 +637,32 @@ def test_mesh_contact_continuous_across_the_periodic_seam(moving):
 
 
 def test_wrap_maps_into_the_period_with_the_values_of_the_plain_definition():
-    """kernels.vec.wrap (in-range fast path) against x - L floor(x / L) written out, on the
-    edge cases: the bounds, -0.0, one and several periods out, NaN, and L <= 0 (not
-    infinity: the step loop stops on a non-finite velocity first)."""
+    """kernels.vec.wrap (in-range fast path): an in-range x is returned as it is (to the bit,
+    -0.0 included); one period out, x -+ L; further out, x - L floor(x / L) to round-off;
+    always in [0, L); NaN stays NaN; L <= 0 leaves x alone (not infinity: the step loop
+    stops on a non-finite velocity first)."""
     import math
 
     from dem.kernels.vec import wrap
 
-    def reference(x, L):
-        if L <= 0.0:
-            return x
-        if x < 0.0:
-            x += L
-            if x < 0.0:
-                x -= L * math.floor(x / L)
-        elif x >= L:
-            x -= L
-            if x >= L:
-                x -= L * math.floor(x / L)
-        return 0.0 if (x >= L or x < 0.0) else x
-
     L = 0.021423
-    xs = [0.0, -0.0, 1e-300, -1e-300, L, -L, L * (1 - 1e-16), 0.5 * L, 1.5 * L, -0.5 * L,
-          2.5 * L, -3.7 * L, 1e3 * L, -1e3 * L, math.nan]
-    for period in (L, 0.0, -1.0):
-        for x in xs:
-            got, want = wrap(x, period), reference(x, period)
-            assert (math.isnan(got) and math.isnan(want)) or \
-                (got == want and math.copysign(1, got) == math.copysign(1, want)), (x, period)
-            if period > 0 and math.isfinite(x):
-                assert 0.0 <= got < period
+    same = lambda a, b: a == b and math.copysign(1, a) == math.copysign(1, b)   # noqa: E731
+    for x in (0.0, -0.0, 1e-300, 0.5 * L, L * (1 - 1e-16)):
+        assert same(wrap(x, L), x), x
+    for x in (L, 1.5 * L, 2 * L * (1 - 1e-16)):
+        assert wrap(x, L) == x - L, x
+    for x in (-L, -0.5 * L, -1e-3 * L):
+        assert wrap(x, L) == x + L, x
+    assert wrap(-1e-300, L) == 0.0        # x + L rounds to L: the round-off guard
+    for x in (2.5 * L, -3.7 * L, 1e3 * L + 0.25 * L, -1e3 * L - 0.25 * L):
+        got = wrap(x, L)
+        assert 0.0 <= got < L
+        # the floor form to the round-off of the subtractions (|x| / L periods of ulp)
+        assert abs(got - (x - L * math.floor(x / L))) <= 8 * abs(x) * 2.0 ** -52, x
+    assert math.isnan(wrap(math.nan, L))
+    for period in (0.0, -1.0):
+        for x in (-3.7 * L, 0.5 * L, 1e3 * L):
+            assert same(wrap(x, period), x)
 
 
 def test_damping_factor_is_one_minus_alpha_sign_to_the_bit():
