@@ -80,7 +80,8 @@ def _integrate_call(s):
         BUF.f[0], BUF.t[0] = F, T
         t0 = time.perf_counter()
         integrate_spheres(B.x, B.v, B.q, B.w, B.m, BUF.inv_m, BUF.inv_I, B.flag, B.theta, B.u,
-                          B.F, B.T, M.x0, BUF.f, BUF.t, S.gravity, S.dt, S.damping, S.period,
+                          B.F, B.T, M.x0, BUF.f, BUF.t, BUF.c_lo, BUF.c_hi, S.gravity, S.dt,
+                          S.damping, S.period,
                           BUF.disp2, BUF.bad, S.vmax, S.sphere_q)
         return time.perf_counter() - t0
     return call

@@ -427,6 +427,53 @@ def test_same_seed_and_threads_identical(threads):
         assert np.array_equal(getattr(a.B, name), getattr(b.B, name))
 
 
+def _chunk_ranges_by_definition(s):
+    """Per member, the lowest and highest chunk that adds to its force buffers: the pair
+    chunk of its own (non-empty) row and of every row listing it, the wall chunk of its row."""
+    n = len(s.M.rad)
+    lo, hi = np.full(n, 10 ** 9), np.full(n, -1)
+
+    def mark(k, c):
+        lo[k], hi[k] = min(lo[k], c), max(hi[k], c)
+    P, WR = s.P, s.WR
+    for c in range(len(P.chunk_rows) - 1):
+        for i in range(P.chunk_rows[c], P.chunk_rows[c + 1]):
+            listed = P.pj[P.row_start[i]:P.row_start[i + 1]]
+            if len(listed):
+                mark(i, c)
+            for j in listed:
+                mark(j, c)
+    for c in range(len(WR.chunk_r) - 1):
+        for r in range(WR.chunk_r[c], WR.chunk_r[c + 1]):
+            mark(WR.rows[r], c)
+    lo[hi < 0] = 0
+    return lo, hi
+
+
+def test_loads_are_summed_over_the_chunks_that_can_hold_them_with_the_same_bits(monkeypatch):
+    """The integration sums a member's load over the force buffers of its chunk range only
+    (kernels.integrate.load_chunks, set at each list build); the other buffers hold +0.0, so
+    the run is bit-identical to one that sums every chunk (the code before 2026-12-24)."""
+    import dem.engine as eng
+
+    a = _random_run(2)
+    lo, hi = _chunk_ranges_by_definition(a)
+    assert np.array_equal(a.BUF.c_lo, lo) and np.array_equal(a.BUF.c_hi, hi)
+    # the test can fail: some members need both chunks, most one, and some sit on the wall
+    assert np.any(hi > lo) and np.any(hi == lo) and len(a.WR.rows) > 0
+
+    def every_chunk(s):
+        s.BUF.c_lo[:] = 0
+        s.BUF.c_hi[:] = s.threads - 1
+        s._load_chunks_for = (s.P, s.WR, s.BUF)
+    monkeypatch.setattr(eng, "load_chunks", every_chunk)
+    b = _random_run(2)
+    assert np.all(b.BUF.c_lo == 0) and np.all(b.BUF.c_hi == 1)
+    assert a.seen == b.seen
+    for name in ("x", "v", "w", "theta", "F", "T"):
+        assert np.array_equal(getattr(a.B, name), getattr(b.B, name)), name
+
+
 def test_cundall_damping_amplitude_ratio():
     r, alpha = 1e-3, 0.1
     s = System(gravity=(0, 0, -G), damping=alpha, dt_safety=0.05, threads=1)

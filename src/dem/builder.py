@@ -352,7 +352,8 @@ def finalize(s) -> None:
     s.BUF = Buffers(np.zeros((nch, nmem, 3)), np.zeros((nch, nmem, 3)),
                     np.zeros(nb), np.zeros(nb, np.int64),
                     np.zeros((nch, PAIR_SCRATCH)), np.zeros((nch, 3, PAIR_BATCH), np.int64),
-                    np.zeros(nb), np.zeros(nb))
+                    np.zeros(nb), np.zeros(nb), np.zeros(nmem, np.int64),
+                    np.full(nmem, nch - 1, np.int64))
     s._r_max = r_max
     s.G = wall_geometry(s.walls, s.period, r_max, s.S.skin)
     s.WS = wall_state(s.walls, keep["WS"] if keep is not None else None)

@@ -93,6 +93,18 @@ def rebuild(s) -> None:
     M.x0[:] = M.x
     s.WS.disp0[:] = s.WS.disp
     s.n_rebuilds += 1
+    load_chunks(s)
+
+
+def load_chunks(s) -> None:
+    """Which per-thread force buffers can hold each member's load (``BUF.c_lo``/``c_hi``,
+    :func:`dem.kernels.integrate.load_chunks`), for the current pair list and wall rows;
+    :func:`run` redoes it whenever those (or the buffers) were replaced since."""
+    from .kernels.integrate import load_chunks as _kernel
+
+    _kernel(s.P.chunk_rows, s.P.row_start, s.P.pj, s.WR.chunk_r, s.WR.rows, s.BUF.c_lo,
+            s.BUF.c_hi)
+    s._load_chunks_for = (s.P, s.WR, s.BUF)
 
 
 #: run_steps' timers argument when no profile is taken
@@ -118,6 +130,9 @@ def run(s, nsteps: int, callback=None, every: int = 0, progress=None, profile=No
     if nsteps < 0:
         raise ValueError(f"nsteps = {nsteps} must be >= 0")
     s.finalize()
+    now = getattr(s, "_load_chunks_for", None)
+    if now is None or any(a is not b for a, b in zip(now, (s.P, s.WR, s.BUF))):
+        load_chunks(s)         # lists set without a rebuild (a restored checkpoint)
     numba.set_num_threads(s.threads)
     clock = np.array([s.time, float(s.step)])
     timers = profile.cycles if profile is not None else _NO_TIMERS

@@ -43,15 +43,17 @@ def _damp(a, v, dt, alpha):
 
 
 @njit(**JIT, inline="always")
-def _take_load(f_buf, t_buf, k):
-    """Member k's force and torque summed over the chunk buffers, which are zeroed."""
+def _take_load(f_buf, t_buf, k, c_lo, c_hi):
+    """Member k's force and torque summed over the chunk buffers c_lo[k] .. c_hi[k] (the only
+    ones that can hold a load of k, :func:`load_chunks`), which are zeroed.  The buffers
+    outside that range hold +0.0, so the sums are those over every chunk, bit for bit."""
     fx = 0.0
     fy = 0.0
     fz = 0.0
     tx = 0.0
     ty = 0.0
     tz = 0.0
-    for c in range(f_buf.shape[0]):
+    for c in range(c_lo[k], c_hi[k] + 1):
         fx += f_buf[c, k, 0]
         fy += f_buf[c, k, 1]
         fz += f_buf[c, k, 2]
@@ -65,6 +67,41 @@ def _take_load(f_buf, t_buf, k):
         t_buf[c, k, 1] = 0.0
         t_buf[c, k, 2] = 0.0
     return fx, fy, fz, tx, ty, tz
+
+
+@njit(**JIT)
+def load_chunks(chunk_rows, row_start, pj, chunk_r, wrows, c_lo, c_hi):
+    """The chunks whose force buffers can receive a load of each member, as the range
+    c_lo[k] .. c_hi[k] (empty: c_lo = 0, c_hi = -1): the pair chunk of k's own row and of
+    every row listing k, and the wall chunk of k's wall row.  Set at every list build.
+
+    With one buffer per thread, summing all of them for every member made the reduction
+    cost T buffer rows per member on T threads, so the integration did not speed up with
+    threads (100k packing: 1.35 ms on 1 thread, 1.54 ms on 2; docs/engine.md).  A member's
+    range is nearly always its own chunk (one near a chunk boundary or a periodic seam)."""
+    n = c_lo.shape[0]
+    big = chunk_rows.shape[0] + chunk_r.shape[0]
+    for k in range(n):
+        c_lo[k] = big
+        c_hi[k] = -1
+    for c in range(chunk_rows.shape[0] - 1):
+        for i in range(chunk_rows[c], chunk_rows[c + 1]):
+            if row_start[i] == row_start[i + 1]:
+                continue
+            c_lo[i] = min(c_lo[i], c)
+            c_hi[i] = max(c_hi[i], c)
+            for p in range(row_start[i], row_start[i + 1]):
+                j = pj[p]
+                c_lo[j] = min(c_lo[j], c)
+                c_hi[j] = max(c_hi[j], c)
+    for c in range(chunk_r.shape[0] - 1):
+        for r in range(chunk_r[c], chunk_r[c + 1]):
+            k = wrows[r]
+            c_lo[k] = min(c_lo[k], c)
+            c_hi[k] = max(c_hi[k], c)
+    for k in range(n):
+        if c_hi[k] < 0:
+            c_lo[k] = 0
 
 
 @njit(**JIT, inline="always")
@@ -174,11 +211,12 @@ def inverse_inertia(bm, bI, mass_scale, inv_m, inv_I):
 
 @njit(**JIT_PAR)
 def integrate_spheres(bx, bv, bq, bw, bm, inv_m, inv_I, bflag, btheta, bu, bF, bT, mx0,
-                      f_buf, t_buf, gravity, dt, damping, period, bdisp2, bbad, vmax, sphere_q):
+                      f_buf, t_buf, c_lo, c_hi, gravity, dt, damping, period, bdisp2, bbad, vmax,
+                      sphere_q):
     """:func:`integrate_bodies` for spheres only (the member arrays are the body arrays):
     sum the chunk loads (and zero the buffers), integrate, write bF/bT, bdisp2 and bbad."""
     for b in prange(bx.shape[0]):
-        Fx, Fy, Fz, Tx, Ty, Tz = _take_load(f_buf, t_buf, b)
+        Fx, Fy, Fz, Tx, Ty, Tz = _take_load(f_buf, t_buf, b, c_lo, c_hi)
         bF[b, 0] = Fx
         bF[b, 1] = Fy
         bF[b, 2] = Fz
@@ -200,7 +238,7 @@ def integrate_spheres(bx, bv, bq, bw, bm, inv_m, inv_I, bflag, btheta, bu, bF, b
 @njit(**JIT_PAR)
 def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, inv_m, inv_I, bflag, bfirst, btheta, bu, bF,
                      bT, mx, mlev, mpb, mx0, mv, mw,
-                     f_buf, t_buf, gravity, dt, damping, mass_scale, period,
+                     f_buf, t_buf, c_lo, c_hi, gravity, dt, damping, mass_scale, period,
                      bdisp2, bbad, vmax, sphere_q):
     """Sum member loads (and zero the buffers), integrate bodies, place members.
 
@@ -221,7 +259,7 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, inv_m, inv_I, bflag, bfirst, bt
         Ty = 0.0
         Tz = 0.0
         for k in range(bfirst[b], bfirst[b + 1]):
-            fx, fy, fz, tx, ty, tz = _take_load(f_buf, t_buf, k)
+            fx, fy, fz, tx, ty, tz = _take_load(f_buf, t_buf, k, c_lo, c_hi)
             ux, uy, uz = cross(mlev[k, 0], mlev[k, 1], mlev[k, 2], fx, fy, fz)
             Fx += fx
             Fy += fy

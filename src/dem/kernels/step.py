@@ -115,12 +115,14 @@ def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock, timers):
             c0 = c1
         if S.alias:
             integrate_spheres(B.x, B.v, B.q, B.w, B.m, BUF.inv_m, BUF.inv_I, B.flag, B.theta, B.u,
-                              B.F, B.T, M.x0, BUF.f, BUF.t, S.gravity, dt, S.damping, S.period,
+                              B.F, B.T, M.x0, BUF.f, BUF.t, BUF.c_lo, BUF.c_hi, S.gravity, dt,
+                              S.damping, S.period,
                               BUF.disp2, BUF.bad, S.vmax, S.sphere_q)
         else:
             integrate_bodies(B.x, B.v, B.q, B.w, B.L, B.m, B.I, BUF.inv_m, BUF.inv_I, B.flag,
                              B.first, B.theta, B.u, B.F, B.T, M.x, M.lever, M.pb, M.x0, M.v, M.w,
-                             BUF.f, BUF.t, S.gravity, dt, S.damping, S.mass_scale, S.period,
+                             BUF.f, BUF.t, BUF.c_lo, BUF.c_hi, S.gravity, dt, S.damping,
+                             S.mass_scale, S.period,
                              BUF.disp2, BUF.bad, S.vmax, S.sphere_q)
         if timed:
             c1 = cycles()
