@@ -161,10 +161,9 @@ def _spin_sphere(qw, qx, qy, qz, wx, wy, wz, dt):
 
 
 @njit(**JIT, inline="always")
-def _rotate_sphere(bw, bq, inv_I, b, Tx, Ty, Tz, kinematic, dt, damping, sphere_q):
-    """A spherical body's damped spin update dw = T/(I s) and, with ``sphere_q``, its
-    orientation; returns (w^{n+1/2}, q^{n+1}) (a kinematic body keeps its spin; without
-    ``sphere_q`` q is returned unchanged)."""
+def _spin_update(bw, inv_I, b, Tx, Ty, Tz, kinematic, dt, damping):
+    """A spherical body's damped spin update dw = T/(I s); returns w^{n+1/2} (a kinematic
+    body keeps its spin)."""
     iI = 0.0 if kinematic else inv_I
     aax = Tx * iI
     aay = Ty * iI
@@ -173,9 +172,14 @@ def _rotate_sphere(bw, bq, inv_I, b, Tx, Ty, Tz, kinematic, dt, damping, sphere_
         aax = _damp(aax, bw[b, 0], dt, damping)
         aay = _damp(aay, bw[b, 1], dt, damping)
         aaz = _damp(aaz, bw[b, 2], dt, damping)
-    wx = bw[b, 0] + dt * aax
-    wy = bw[b, 1] + dt * aay
-    wz = bw[b, 2] + dt * aaz
+    return bw[b, 0] + dt * aax, bw[b, 1] + dt * aay, bw[b, 2] + dt * aaz
+
+
+@njit(**JIT, inline="always")
+def _rotate_sphere(bw, bq, inv_I, b, Tx, Ty, Tz, kinematic, dt, damping, sphere_q):
+    """:func:`_spin_update` and, with ``sphere_q``, the orientation; returns (w^{n+1/2},
+    q^{n+1}) (without ``sphere_q`` q is returned unchanged)."""
+    wx, wy, wz = _spin_update(bw, inv_I, b, Tx, Ty, Tz, kinematic, dt, damping)
     qw = bq[b, 0]
     qx = bq[b, 1]
     qy = bq[b, 2]
@@ -186,17 +190,22 @@ def _rotate_sphere(bw, bq, inv_I, b, Tx, Ty, Tz, kinematic, dt, damping, sphere_
 
 
 @njit(**JIT, inline="always")
-def _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt):
+def _store_spin(bw, btheta, b, wx, wy, wz, dt):
     bw[b, 0] = wx
     bw[b, 1] = wy
     bw[b, 2] = wz
+    btheta[b, 0] += dt * wx
+    btheta[b, 1] += dt * wy
+    btheta[b, 2] += dt * wz
+
+
+@njit(**JIT, inline="always")
+def _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt):
+    _store_spin(bw, btheta, b, wx, wy, wz, dt)
     bq[b, 0] = qw
     bq[b, 1] = qx
     bq[b, 2] = qy
     bq[b, 3] = qz
-    btheta[b, 0] += dt * wx
-    btheta[b, 1] += dt * wy
-    btheta[b, 2] += dt * wz
 
 
 @njit(**JIT_PAR)
@@ -226,9 +235,13 @@ def integrate_spheres(bx, bv, bq, bw, bm, inv_m, inv_I, bflag, btheta, bu, bF, b
         kinematic = (bflag[b] & 2) != 0
         _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, bm[b], inv_m[b], kinematic, gravity, dt,
                    damping, period, vmax)
-        wx, wy, wz, qw, qx, qy, qz = _rotate_sphere(bw, bq, inv_I[b], b, Tx, Ty, Tz, kinematic,
-                                                    dt, damping, sphere_q)
-        _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt)
+        if sphere_q:
+            wx, wy, wz, qw, qx, qy, qz = _rotate_sphere(bw, bq, inv_I[b], b, Tx, Ty, Tz,
+                                                        kinematic, dt, damping, sphere_q)
+            _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt)
+        else:  # q is neither read nor written: 64 bytes less per sphere and step
+            wx, wy, wz = _spin_update(bw, inv_I[b], b, Tx, Ty, Tz, kinematic, dt, damping)
+            _store_spin(bw, btheta, b, wx, wy, wz, dt)
         ddx = min_image(bx[b, 0] - mx0[b, 0], period[0])
         ddy = min_image(bx[b, 1] - mx0[b, 1], period[1])
         ddz = min_image(bx[b, 2] - mx0[b, 2], period[2])
