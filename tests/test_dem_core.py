@@ -712,6 +712,35 @@ def test_wrap_maps_into_the_period_with_the_values_of_the_plain_definition():
             assert same(wrap(x, period), x)
 
 
+def test_branch_free_min_image_equals_the_branching_one_below_one_and_a_half_periods():
+    """kernels.vec.min_image_near (the pair kernel's): the value of min_image, to the bit,
+    for every separation |d| < 1.5 L away from the half-period ties |d| = L/2 (where either
+    image is at the same distance, far from any contact) and from -0.0 (+0.0 then), and d
+    itself when not periodic."""
+    import math
+
+    from dem.kernels.vec import inv_period, min_image, min_image_near
+
+    L = 0.021423
+    iL = inv_period(L)
+    rng = np.random.default_rng(3)
+    ds = np.concatenate([rng.uniform(-1.5 * L, 1.5 * L, 20_000),
+                         [0.0, 1e-300, -1e-300, L, -L, 0.9999 * L, -1.4999 * L, 1.4999 * L,
+                          0.49 * L, -0.49 * L, 0.51 * L, -0.51 * L]])
+    for d in ds:
+        if abs(abs(d) - 0.5 * L) < 1e-12 * L:
+            continue
+        a, b = min_image_near(d, L, iL), min_image(d, L)
+        assert a == b and math.copysign(1, a) == math.copysign(1, b), d
+    assert inv_period(0.0) == 0.0
+    for period, inv in ((L, iL), (0.0, 0.0)):
+        got = min_image_near(-0.0, period, inv)
+        assert got == 0.0 and math.copysign(1, got) == 1.0      # the documented exception
+    for d in (-3.7 * L, -1e-300, 0.5 * L, 1e3 * L):
+        got = min_image_near(d, 0.0, 0.0)
+        assert got == d and math.copysign(1, got) == math.copysign(1, d)
+
+
 def test_damping_factor_is_one_minus_alpha_sign_to_the_bit():
     """integrate._damp_factor picks 1 - alpha sgn(x) from its three values: the same doubles
     as the product with sgn(0) = sgn(NaN) = 0 (eq 5; a body at rest is not damped)."""

@@ -23,7 +23,7 @@ import math
 from numba import njit, prange
 
 from . import JIT, JIT_PAR
-from .vec import add_load, cross, min_image
+from .vec import add_load, cross, inv_period, min_image_near
 
 
 @njit(**JIT, inline="always")
@@ -298,6 +298,12 @@ def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
     """
     nchunk = chunk_rows.shape[0] - 1
     has_roll = mr.shape[0] == fs.shape[0]
+    Lx = period[0]
+    Ly = period[1]
+    Lz = period[2]
+    ilx = inv_period(Lx)
+    ily = inv_period(Ly)
+    ilz = inv_period(Lz)
     for c in prange(nchunk):
         b = scratch[c]
         slot = slots[c]
@@ -328,9 +334,9 @@ def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
             viz = mv[i, 2]
             for p in range(p0, p1):
                 j = pj[p]
-                dx = min_image(x[j, 0] - xi, period[0])
-                dy = min_image(x[j, 1] - yi, period[1])
-                dz = min_image(x[j, 2] - zi, period[2])
+                dx = min_image_near(x[j, 0] - xi, Lx, ilx)   # member positions are wrapped
+                dy = min_image_near(x[j, 1] - yi, Ly, ily)
+                dz = min_image_near(x[j, 2] - zi, Lz, ilz)
                 rj = rad[j]
                 rsum = ri + rj
                 if dx * dx + dy * dy + dz * dz >= rsum * rsum:

@@ -4,6 +4,7 @@ Quaternions are (w, x, y, z); ``quat_rotate(q, v)`` maps body-frame v to global.
 """
 import math
 
+import numpy as np
 from numba import njit
 
 from . import JIT
@@ -40,6 +41,26 @@ def min_image(d, L):
             if d < -h:
                 d -= L * math.floor(d / L + 0.5)
     return d
+
+
+@njit(**JIT, inline="always")
+def inv_period(L):
+    """1/L for :func:`min_image_near` (0 where L <= 0: not periodic)."""
+    return 1.0 / L if L > 0.0 else 0.0
+
+
+@njit(**JIT, inline="always")
+def min_image_near(d, L, inv_L):
+    """:func:`min_image` without branches, for |d| < 1.5 L (two positions wrapped into the
+    period, clump members up to their lever outside it): d - L rint(d/L), with ``inv_L`` =
+    :func:`inv_period` (L).  The value is min_image's, to the bit, for every such d but two:
+    within round-off of |d| = L/2 the two may pick opposite images of a pair half a period
+    apart, far out of contact either way; and d = -0.0 comes back as +0.0 (a difference of
+    two coordinates is -0.0 only when one of them is stored as -0.0).  A select keeping
+    -0.0 cost the 2 % gained again.
+    (The contact / no-contact test over the listed pairs mispredicts at the periodic seams;
+    this form took the pair kernel 1.6-3 % faster on the 10k packing, docs/engine.md.)"""
+    return d - L * np.rint(d * inv_L)
 
 
 @njit(**JIT, inline="always")
