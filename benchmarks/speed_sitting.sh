@@ -7,6 +7,8 @@
 #
 # dembc runs once per damping in DAMPINGS (default "0 0.08"): 0 is LAMMPS' case exactly
 # (undamped), 0.08 YADE's (Cundall damping).
+# OLD=/path/to/another/checkout adds a dembc line of that code after each of this one's (an
+# A/B of two versions in the same sitting; the other checkout needs no install).
 # Needs LAMMPS (apt-get install lammps) for its lines; the dembc lines run without it.
 # Report ratios of neighbouring lines only: the machine is shared and absolute figures drift.
 set -euo pipefail
@@ -31,6 +33,11 @@ for t in $THREADS; do
       for dmp in $DAMPINGS; do
         echo "dembc  $n $t $("$PY" "$ROOT/benchmarks/dem_throughput.py" --packing "$ANCHORS/packing_$n.txt" \
               --steps $steps --threads "$t" --damping "$dmp" 2>&1 | tail -1 | cut -d= -f2) damping=$dmp"
+        if [ -n "${OLD:-}" ]; then
+          echo "old    $n $t $(PYTHONPATH="$OLD/src" "$PY" "$ROOT/benchmarks/dem_throughput.py" \
+                --packing "$ANCHORS/packing_$n.txt" --steps $steps --threads "$t" --damping "$dmp" \
+                2>&1 | tail -1 | cut -d= -f2) damping=$dmp $(git -C "$OLD" rev-parse --short HEAD)"
+        fi
       done
     done
   done
