@@ -741,6 +741,33 @@ def test_branch_free_min_image_equals_the_branching_one_below_one_and_a_half_per
         assert got == d and math.copysign(1, got) == math.copysign(1, d)
 
 
+def test_unsigned_index_reads_the_same_element_as_the_signed_one():
+    """kernels.vec.nonneg (the indices the kernels load from lists): the same integer value,
+    unsigned, so that an access a[nonneg(k)] reads a[k] for every valid k, including k past
+    2**31 in value and the last element.  (The kernels only index with it: Numba types
+    uint64 +- int64 as float64.)"""
+    from numba import njit, types
+
+    from dem.kernels.vec import nonneg
+
+    @njit
+    def take(a, idx):
+        out = np.empty(idx.shape[0])
+        for q in range(idx.shape[0]):
+            out[q] = a[nonneg(idx[q])]
+        return out
+
+    @njit
+    def typ(k):
+        return nonneg(k)
+
+    a = np.arange(1000.0) * 1.5
+    idx = np.array([0, 1, 499, 998, 999], dtype=np.int64)
+    assert np.array_equal(take(a, idx), a[idx])
+    assert typ(2**40 + 3) == 2**40 + 3
+    assert typ.nopython_signatures[0].return_type == types.uint64
+
+
 def test_damping_factor_is_one_minus_alpha_sign_to_the_bit():
     """integrate._damp_factor picks 1 - alpha sgn(x) from its three values: the same doubles
     as the product with sgn(0) = sgn(NaN) = 0 (eq 5; a body at rest is not damped)."""

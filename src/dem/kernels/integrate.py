@@ -24,7 +24,8 @@ import math
 from numba import njit, prange
 
 from . import JIT, JIT_PAR
-from .vec import cross, min_image, quat_mul, quat_normalize, quat_rotate, quat_rotate_inv, wrap
+from .vec import (cross, min_image, nonneg, quat_mul, quat_normalize, quat_rotate,
+                  quat_rotate_inv, wrap)
 
 
 @njit(**JIT, inline="always")
@@ -53,7 +54,8 @@ def _take_load(f_buf, t_buf, k, c_lo, c_hi):
     tx = 0.0
     ty = 0.0
     tz = 0.0
-    for c in range(c_lo[k], c_hi[k] + 1):
+    for c_ in range(c_lo[k], c_hi[k] + 1):
+        c = nonneg(c_)
         fx += f_buf[c, k, 0]
         fy += f_buf[c, k, 1]
         fz += f_buf[c, k, 2]
@@ -271,7 +273,8 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, inv_m, inv_I, bflag, bfirst, bt
         Tx = 0.0
         Ty = 0.0
         Tz = 0.0
-        for k in range(bfirst[b], bfirst[b + 1]):
+        for k_ in range(bfirst[b], bfirst[b + 1]):
+            k = nonneg(k_)
             fx, fy, fz, tx, ty, tz = _take_load(f_buf, t_buf, k, c_lo, c_hi)
             ux, uy, uz = cross(mlev[k, 0], mlev[k, 1], mlev[k, 2], fx, fy, fz)
             Fx += fx
@@ -341,7 +344,8 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, inv_m, inv_I, bflag, bfirst, bt
         _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt)
         # place members rigidly; track displacement since the last list build
         dmax = 0.0
-        for k in range(bfirst[b], bfirst[b + 1]):
+        for k_ in range(bfirst[b], bfirst[b + 1]):
+            k = nonneg(k_)
             if flag & 1:
                 lx, ly, lz = quat_rotate(qw, qx, qy, qz, mpb[k, 0], mpb[k, 1], mpb[k, 2])
             else:

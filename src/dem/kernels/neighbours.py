@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit, prange
 
 from . import JIT, JIT_PAR
-from .vec import min_image, wrap
+from .vec import min_image, nonneg, wrap
 
 
 @njit(**JIT)
@@ -166,12 +166,13 @@ def _pairs_pass(x, rad, body, period, skin, origin, ncell, cell_start, cell_memb
                         j = cell_members[q]
                         if j <= i:
                             break
-                        if body[j] == bi:
+                        ju = nonneg(j)
+                        if body[ju] == bi:
                             continue
-                        dx = min_image(x[j, 0] - xi, period[0])
-                        dy = min_image(x[j, 1] - yi, period[1])
-                        dz = min_image(x[j, 2] - zi, period[2])
-                        cut = ri + rad[j] + skin
+                        dx = min_image(x[ju, 0] - xi, period[0])
+                        dy = min_image(x[ju, 1] - yi, period[1])
+                        dz = min_image(x[ju, 2] - zi, period[2])
+                        cut = ri + rad[ju] + skin
                         if dx * dx + dy * dy + dz * dz < cut * cut:
                             if fill:
                                 out_j[pos] = j

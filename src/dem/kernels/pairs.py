@@ -23,7 +23,7 @@ import math
 from numba import njit, prange
 
 from . import JIT, JIT_PAR
-from .vec import add_load, cross, inv_period, min_image_near
+from .vec import add_load, cross, inv_period, min_image_near, nonneg
 
 
 @njit(**JIT, inline="always")
@@ -229,9 +229,9 @@ def _scatter(nb, b, slot, c, state, fs, pn, mr, has_roll, f_buf, t_buf,
     row's member i is summed over its contacts and added when the next row starts (carried
     in cur, fi*, ti* across batches); returns the carried values."""
     for k in range(nb):
-        p = slot[0, k]
+        p = nonneg(slot[0, k])
         i = slot[1, k]
-        j = slot[2, k]
+        j = nonneg(slot[2, k])
         if i != cur:
             if cur >= 0:
                 add_load(f_buf, t_buf, c, cur, fix, fiy, fiz, tix, tiy, tiz)
@@ -324,7 +324,7 @@ def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
             yi = x[i, 1]
             zi = x[i, 2]
             ri = rad[i]
-            mi = mmat[i]
+            mi = nonneg(mmat[i])
             # member velocity (V + W x lever of its body) and spin (W), set by the integrator
             wix = mw[i, 0]
             wiy = mw[i, 1]
@@ -332,8 +332,9 @@ def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
             vix = mv[i, 0]
             viy = mv[i, 1]
             viz = mv[i, 2]
-            for p in range(p0, p1):
-                j = pj[p]
+            for p_ in range(p0, p1):
+                p = nonneg(p_)
+                j = nonneg(pj[p])
                 dx = min_image_near(x[j, 0] - xi, Lx, ilx)   # member positions are wrapped
                 dy = min_image_near(x[j, 1] - yi, Ly, ily)
                 dz = min_image_near(x[j, 2] - zi, Lz, ilz)
@@ -350,7 +351,7 @@ def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
                             mr[p, 1] = 0.0
                             mr[p, 2] = 0.0
                     continue
-                mj = mmat[j]
+                mj = nonneg(mmat[j])
                 old = state[p] != 0
                 b[_f(_DX, nb)] = dx
                 b[_f(_DY, nb)] = dy

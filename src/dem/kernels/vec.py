@@ -64,6 +64,17 @@ def min_image_near(d, L, inv_L):
 
 
 @njit(**JIT, inline="always")
+def nonneg(k):
+    """An array index known to be >= 0, as an unsigned integer, for indices loaded from
+    arrays (neighbour lists, member -> material maps).  Numba supports negative indices, so
+    for a signed index it emits ``k < 0 ? k + n : k`` on every access; with an unsigned one it
+    emits none.  Use it for indexing only: arithmetic mixing uint64 and int64 gives float64.
+    (In the pair kernel's gather and scatter this took 8-9 % off the 10k packing's time,
+    docs/engine.md, "Eighth session".)"""
+    return np.uint64(k)
+
+
+@njit(**JIT, inline="always")
 def wrap(x, L):
     """Wrap a coordinate into [0, L) (L <= 0: unchanged).
 
