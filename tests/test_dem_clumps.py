@@ -220,3 +220,50 @@ def test_rolling_with_zero_eta_rolls_on():
     s = _rolling_on_plane(0.0, v0)
     s.run(20000)
     assert s.B.v[0, 0] == pytest.approx(v0, rel=1e-6)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_clumps_rotated_in_batches_move_each_as_if_alone_to_the_bit(threads):
+    """The integration rotates a chunk's aspherical bodies in batches of BODY_BATCH (a block of
+    fields, then each slot's body gets its L, q, w and members back): 150 separated
+    torque-free clumps of different orientations and spins, three batches per chunk on one
+    thread and a split on two, with spheres in between (integrated one by one), each move
+    exactly as the same clump alone in its system (a batch of one): the same bits of q, L,
+    w, the position and its members' positions after 200 steps.  A slot given the wrong
+    body, or a batch not flushed, moves some clump differently."""
+    from dem.kernels.integrate import BODY_BATCH
+
+    tpl = paper_template()
+    rng = np.random.default_rng(7)
+    n = 150
+    assert n > 2 * BODY_BATCH
+    x = np.array([[0.03 * (k % 6), 0.03 * ((k // 6) % 5), 0.03 * (k // 30)] for k in range(n)])
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1)[:, None]
+    w = rng.normal(scale=200.0, size=(n, 3))
+    sph = np.arange(n) % 10 == 3            # these are spheres
+    dt = 1e-6
+
+    def system(ks, threads):
+        s = System(gravity=(0, 0, 0), damping=0.0, dt=dt, threads=threads)
+        g = s.add_material(Material())
+        for k in ks:
+            if sph[k]:
+                s.add_spheres(x[k:k + 1], 1e-3, g, w=w[k:k + 1])
+            else:
+                s.add_clumps(tpl, 2e-3, x[k:k + 1], quat=q[k:k + 1], material=g, w=w[k:k + 1])
+        s.run(200)
+        return s
+
+    every = system(range(n), threads)
+    assert np.count_nonzero(every.B.flag & 1) == n - np.count_nonzero(sph)
+    for k in (0, 1, 62, 64, 65, 66, 70, 127, 128, 140, 149):
+        assert not sph[k]
+        alone = system([k], 1)
+        for name in ("q", "L", "w", "x"):
+            assert getattr(every.B, name)[k].tobytes() == getattr(alone.B, name)[0].tobytes(), (k, name)
+        a, b = every.B.first[k], every.B.first[k + 1]
+        assert every.M.x[a:b].tobytes() == alone.M.x.tobytes(), k
+    # the clumps turned: the test is not of bodies at rest
+    turned = np.abs(every.B.q - q)[~sph].max(axis=1)
+    assert turned.min() > 1e-4

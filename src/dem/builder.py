@@ -348,10 +348,13 @@ def finalize(s) -> None:
     r_min, r_max = float(rad.min()), float(rad.max())
     s.S = _scalars(s, r_min, r_max)
     nch = s.threads
+    from .kernels.integrate import BODY_BATCH, BODY_SCRATCH
     from .kernels.pairs import BATCH as PAIR_BATCH, SCRATCH as PAIR_SCRATCH
+    # the pair kernel's batch block and slots, reused by the clumps' rotation batches
+    nscr, nslot = max(PAIR_SCRATCH, BODY_SCRATCH), max(PAIR_BATCH, BODY_BATCH)
     s.BUF = Buffers(np.zeros((nch, nmem, 3)), np.zeros((nch, nmem, 3)),
                     np.zeros(nb), np.zeros(nb, np.int64),
-                    np.zeros((nch, PAIR_SCRATCH)), np.zeros((nch, 3, PAIR_BATCH), np.int64),
+                    np.zeros((nch, nscr)), np.zeros((nch, 3, nslot), np.int64),
                     np.zeros(nb), np.zeros(nb), np.zeros(nmem, np.int64),
                     np.full(nmem, nch - 1, np.int64))
     s._r_max = r_max

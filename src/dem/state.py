@@ -55,6 +55,7 @@ Scalars = namedtuple("Scalars", "skin dt period gravity damping mass_scale vmax 
 
 #: per-chunk force buffers and per-body flags.
 Buffers = namedtuple("Buffers", "f t disp2 bad scratch slots inv_m inv_I c_lo c_hi")
-#: (scratch, slots: the pair kernel's per-chunk batch block and its (pair, i, j) slots;
+#: (scratch, slots: the pair kernel's per-chunk batch block and its (pair, i, j) slots, also
+#: the clumps' rotation batches of the integration;
 #: inv_m, inv_I: 1/(m s) and 1/(I_1 s) per body, set by the step loop when it starts;
 #: c_lo, c_hi: per member, the chunks of f/t that can hold its load, set at list builds)

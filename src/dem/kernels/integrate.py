@@ -250,11 +250,153 @@ def integrate_spheres(bx, bv, bq, bw, bm, inv_m, inv_I, bflag, btheta, bu, bF, b
         bdisp2[b] = ddx * ddx + ddy * ddy + ddz * ddz
 
 
+#: aspherical bodies per batch of :func:`_clump_rotation` (integrate_bodies)
+BODY_BATCH = 64
+#: doubles between consecutive fields of the batch block (BODY_BATCH + 8: not a power of two,
+#: as for the pair kernel's block, docs/engine.md "The batched pair kernel")
+_BSTRIDE = BODY_BATCH + 8
+# fields of a batch slot: q^n, L^{n-1/2}, the damped torque, the principal moments in;
+# q^{n+1}, L^{n+1/2} over their inputs and w^{n+1/2} out
+_QW, _QX, _QY, _QZ, _LX, _LY, _LZ, _TX, _TY, _TZ, _I1, _I2, _I3, _WX, _WY, _WZ, _BFIELDS = range(17)
+#: doubles of the batch block (it lives in the pair kernel's per-chunk scratch, free while the
+#: integration runs)
+BODY_SCRATCH = _BFIELDS * _BSTRIDE
+
+
+@njit(**JIT, inline="always")
+def _g(field, k):
+    return field * _BSTRIDE + k
+
+
+@njit(**JIT)
+def _clump_rotation(nb, s, dt, isc):
+    """The aspherical rotation of batch slots 0..nb-1 (YADE's exactAsphericalRot in the
+    Fincham/Omelyan form of the module docstring): from q^n, L^{n-1/2} and the damped torque,
+    L^{n+1/2}, q^{n+1} and w^{n+1/2} (global).  ``isc`` = 1/mass_scale.  A loop over
+    constant field offsets of one block, which LLVM vectorizes (the divisions and square
+    roots 8 wide with AVX-512); each body's operations are those of a body-by-body loop, so
+    the results are the same bits (docs/engine.md, "Eighth session")."""
+    for k in range(nb):
+        qw = s[_g(_QW, k)]
+        qx = s[_g(_QX, k)]
+        qy = s[_g(_QY, k)]
+        qz = s[_g(_QZ, k)]
+        Tx = s[_g(_TX, k)]
+        Ty = s[_g(_TY, k)]
+        Tz = s[_g(_TZ, k)]
+        I1 = s[_g(_I1, k)]
+        I2 = s[_g(_I2, k)]
+        I3 = s[_g(_I3, k)]
+        Lx = s[_g(_LX, k)]
+        Ly = s[_g(_LY, k)]
+        Lz = s[_g(_LZ, k)]
+        # L^n = L^{n-1/2} + dt/2 T ; w_b^n = R^T L^n / I
+        hx = Lx + 0.5 * dt * Tx * isc
+        hy = Ly + 0.5 * dt * Ty * isc
+        hz = Lz + 0.5 * dt * Tz * isc
+        ox, oy, oz = quat_rotate_inv(qw, qx, qy, qz, hx, hy, hz)
+        ox /= I1
+        oy /= I2
+        oz /= I3
+        dw, dx_, dy_, dz_ = quat_mul(qw, qx, qy, qz, 0.0, ox, oy, oz)
+        hw = qw + 0.25 * dt * dw
+        hqx = qx + 0.25 * dt * dx_
+        hqy = qy + 0.25 * dt * dy_
+        hqz = qz + 0.25 * dt * dz_
+        hw, hqx, hqy, hqz = quat_normalize(hw, hqx, hqy, hqz)
+        Lx += dt * Tx * isc
+        Ly += dt * Ty * isc
+        Lz += dt * Tz * isc
+        ox, oy, oz = quat_rotate_inv(hw, hqx, hqy, hqz, Lx, Ly, Lz)
+        ox /= I1
+        oy /= I2
+        oz /= I3
+        dw, dx_, dy_, dz_ = quat_mul(hw, hqx, hqy, hqz, 0.0, ox, oy, oz)
+        qw, qx, qy, qz = quat_normalize(qw + 0.5 * dt * dw, qx + 0.5 * dt * dx_,
+                                        qy + 0.5 * dt * dy_, qz + 0.5 * dt * dz_)
+        wx, wy, wz = quat_rotate(qw, qx, qy, qz, ox, oy, oz)
+        s[_g(_QW, k)] = qw
+        s[_g(_QX, k)] = qx
+        s[_g(_QY, k)] = qy
+        s[_g(_QZ, k)] = qz
+        s[_g(_LX, k)] = Lx
+        s[_g(_LY, k)] = Ly
+        s[_g(_LZ, k)] = Lz
+        s[_g(_WX, k)] = wx
+        s[_g(_WY, k)] = wy
+        s[_g(_WZ, k)] = wz
+
+
+@njit(**JIT, inline="always")
+def _place_members(b, bx, bv, flag, qw, qx, qy, qz, wx, wy, wz, bfirst, mx, mlev, mpb, mx0,
+                   mv, mw, period, bdisp2):
+    """Place body b's members rigidly (x = X + lever, v = V + W x lever, spin W) and record
+    the largest squared member displacement since the last list build in bdisp2[b]."""
+    vx = bv[b, 0]
+    vy = bv[b, 1]
+    vz = bv[b, 2]
+    dmax = 0.0
+    for k_ in range(bfirst[b], bfirst[b + 1]):
+        k = nonneg(k_)
+        if flag & 1:
+            lx, ly, lz = quat_rotate(qw, qx, qy, qz, mpb[k, 0], mpb[k, 1], mpb[k, 2])
+        else:
+            lx = mlev[k, 0]
+            ly = mlev[k, 1]
+            lz = mlev[k, 2]
+        mlev[k, 0] = lx
+        mlev[k, 1] = ly
+        mlev[k, 2] = lz
+        px = bx[b, 0] + lx
+        py = bx[b, 1] + ly
+        pz = bx[b, 2] + lz
+        mx[k, 0] = px
+        mx[k, 1] = py
+        mx[k, 2] = pz
+        cx, cy, cz = cross(wx, wy, wz, lx, ly, lz)
+        mv[k, 0] = vx + cx
+        mv[k, 1] = vy + cy
+        mv[k, 2] = vz + cz
+        mw[k, 0] = wx
+        mw[k, 1] = wy
+        mw[k, 2] = wz
+        ddx = min_image(px - mx0[k, 0], period[0])
+        ddy = min_image(py - mx0[k, 1], period[1])
+        ddz = min_image(pz - mx0[k, 2], period[2])
+        d2 = ddx * ddx + ddy * ddy + ddz * ddz
+        if d2 > dmax:
+            dmax = d2
+    bdisp2[b] = dmax
+
+
+@njit(**JIT, inline="always")
+def _flush_clumps(nbat, s, slot, dt, isc, bx, bv, bq, bw, bL, bflag, btheta, bfirst, mx, mlev,
+                  mpb, mx0, mv, mw, period, bdisp2):
+    """Rotate the batch's bodies (:func:`_clump_rotation`), store their L, q, w and place
+    their members."""
+    _clump_rotation(nbat, s, dt, isc)
+    for k in range(nbat):
+        b = nonneg(slot[k])
+        bL[b, 0] = s[_g(_LX, k)]
+        bL[b, 1] = s[_g(_LY, k)]
+        bL[b, 2] = s[_g(_LZ, k)]
+        qw = s[_g(_QW, k)]
+        qx = s[_g(_QX, k)]
+        qy = s[_g(_QY, k)]
+        qz = s[_g(_QZ, k)]
+        wx = s[_g(_WX, k)]
+        wy = s[_g(_WY, k)]
+        wz = s[_g(_WZ, k)]
+        _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt)
+        _place_members(b, bx, bv, bflag[b], qw, qx, qy, qz, wx, wy, wz, bfirst, mx, mlev, mpb,
+                       mx0, mv, mw, period, bdisp2)
+
+
 @njit(**JIT_PAR)
 def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, inv_m, inv_I, bflag, bfirst, btheta, bu, bF,
                      bT, mx, mlev, mpb, mx0, mv, mw,
                      f_buf, t_buf, c_lo, c_hi, gravity, dt, damping, mass_scale, period,
-                     bdisp2, bbad, vmax, sphere_q):
+                     bdisp2, bbad, vmax, sphere_q, scratch, slots):
     """Sum member loads (and zero the buffers), integrate bodies, place members.
 
     Members get their position x = X + lever, velocity V + W x lever and spin W (a system of
@@ -265,113 +407,77 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, inv_m, inv_I, bflag, bfirst, bt
     (largest squared member displacement since the last list build) and bbad[b]
     (1 if the body's velocity became non-finite or exceeded vmax).  ``sphere_q``: integrate
     the orientation of spherical bodies too (clumps' always are).
+
+    The bodies are split into scratch.shape[0] contiguous ranges, one per chunk; a chunk
+    rotates its aspherical bodies in batches of BODY_BATCH in scratch[c] (slots[c, 0]: the
+    batch's body indices), the others one by one.
     """
-    for b in prange(bx.shape[0]):
-        Fx = 0.0
-        Fy = 0.0
-        Fz = 0.0
-        Tx = 0.0
-        Ty = 0.0
-        Tz = 0.0
-        for k_ in range(bfirst[b], bfirst[b + 1]):
-            k = nonneg(k_)
-            fx, fy, fz, tx, ty, tz = _take_load(f_buf, t_buf, k, c_lo, c_hi)
-            ux, uy, uz = cross(mlev[k, 0], mlev[k, 1], mlev[k, 2], fx, fy, fz)
-            Fx += fx
-            Fy += fy
-            Fz += fz
-            Tx += tx + ux
-            Ty += ty + uy
-            Tz += tz + uz
-        bF[b, 0] = Fx
-        bF[b, 1] = Fy
-        bF[b, 2] = Fz
-        bT[b, 0] = Tx
-        bT[b, 1] = Ty
-        bT[b, 2] = Tz
-        flag = bflag[b]
-        kinematic = (flag & 2) != 0
-        vx, vy, vz = _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, bm[b], inv_m[b], kinematic,
-                                gravity, dt, damping, period, vmax)
-        qw = bq[b, 0]
-        qx = bq[b, 1]
-        qy = bq[b, 2]
-        qz = bq[b, 3]
-        if (flag & 1) and not kinematic:
-            # aspherical: damp the torque per global component with the current spin
-            if damping > 0.0:
-                Tx *= _damp_factor(Tx * bw[b, 0], damping)
-                Ty *= _damp_factor(Ty * bw[b, 1], damping)
-                Tz *= _damp_factor(Tz * bw[b, 2], damping)
-            isc = 1.0 / mass_scale
-            I1 = bI[b, 0]
-            I2 = bI[b, 1]
-            I3 = bI[b, 2]
-            Lx = bL[b, 0]
-            Ly = bL[b, 1]
-            Lz = bL[b, 2]
-            # L^n = L^{n-1/2} + dt/2 T ; w_b^n = R^T L^n / I
-            hx = Lx + 0.5 * dt * Tx * isc
-            hy = Ly + 0.5 * dt * Ty * isc
-            hz = Lz + 0.5 * dt * Tz * isc
-            ox, oy, oz = quat_rotate_inv(qw, qx, qy, qz, hx, hy, hz)
-            ox /= I1
-            oy /= I2
-            oz /= I3
-            dw, dx_, dy_, dz_ = quat_mul(qw, qx, qy, qz, 0.0, ox, oy, oz)
-            hw = qw + 0.25 * dt * dw
-            hqx = qx + 0.25 * dt * dx_
-            hqy = qy + 0.25 * dt * dy_
-            hqz = qz + 0.25 * dt * dz_
-            hw, hqx, hqy, hqz = quat_normalize(hw, hqx, hqy, hqz)
-            Lx += dt * Tx * isc
-            Ly += dt * Ty * isc
-            Lz += dt * Tz * isc
-            bL[b, 0] = Lx
-            bL[b, 1] = Ly
-            bL[b, 2] = Lz
-            ox, oy, oz = quat_rotate_inv(hw, hqx, hqy, hqz, Lx, Ly, Lz)
-            ox /= I1
-            oy /= I2
-            oz /= I3
-            dw, dx_, dy_, dz_ = quat_mul(hw, hqx, hqy, hqz, 0.0, ox, oy, oz)
-            qw, qx, qy, qz = quat_normalize(qw + 0.5 * dt * dw, qx + 0.5 * dt * dx_,
-                                            qy + 0.5 * dt * dy_, qz + 0.5 * dt * dz_)
-            wx, wy, wz = quat_rotate(qw, qx, qy, qz, ox, oy, oz)
-        else:
-            wx, wy, wz, qw, qx, qy, qz = _rotate_sphere(bw, bq, inv_I[b], b, Tx, Ty, Tz,
-                                                        kinematic, dt, damping, sphere_q)
-        _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt)
-        # place members rigidly; track displacement since the last list build
-        dmax = 0.0
-        for k_ in range(bfirst[b], bfirst[b + 1]):
-            k = nonneg(k_)
-            if flag & 1:
-                lx, ly, lz = quat_rotate(qw, qx, qy, qz, mpb[k, 0], mpb[k, 1], mpb[k, 2])
+    nbody = bx.shape[0]
+    nchunk = scratch.shape[0]
+    isc = 1.0 / mass_scale
+    for c in prange(nchunk):
+        s = scratch[c]
+        slot = slots[c, 0]
+        nbat = 0
+        for b_ in range(c * nbody // nchunk, (c + 1) * nbody // nchunk):
+            b = nonneg(b_)
+            Fx = 0.0
+            Fy = 0.0
+            Fz = 0.0
+            Tx = 0.0
+            Ty = 0.0
+            Tz = 0.0
+            for k_ in range(bfirst[b], bfirst[b + 1]):
+                k = nonneg(k_)
+                fx, fy, fz, tx, ty, tz = _take_load(f_buf, t_buf, k, c_lo, c_hi)
+                ux, uy, uz = cross(mlev[k, 0], mlev[k, 1], mlev[k, 2], fx, fy, fz)
+                Fx += fx
+                Fy += fy
+                Fz += fz
+                Tx += tx + ux
+                Ty += ty + uy
+                Tz += tz + uz
+            bF[b, 0] = Fx
+            bF[b, 1] = Fy
+            bF[b, 2] = Fz
+            bT[b, 0] = Tx
+            bT[b, 1] = Ty
+            bT[b, 2] = Tz
+            flag = bflag[b]
+            kinematic = (flag & 2) != 0
+            _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, bm[b], inv_m[b], kinematic,
+                       gravity, dt, damping, period, vmax)
+            if (flag & 1) and not kinematic:
+                # aspherical: damp the torque per global component with the current spin
+                if damping > 0.0:
+                    Tx *= _damp_factor(Tx * bw[b, 0], damping)
+                    Ty *= _damp_factor(Ty * bw[b, 1], damping)
+                    Tz *= _damp_factor(Tz * bw[b, 2], damping)
+                s[_g(_QW, nbat)] = bq[b, 0]
+                s[_g(_QX, nbat)] = bq[b, 1]
+                s[_g(_QY, nbat)] = bq[b, 2]
+                s[_g(_QZ, nbat)] = bq[b, 3]
+                s[_g(_LX, nbat)] = bL[b, 0]
+                s[_g(_LY, nbat)] = bL[b, 1]
+                s[_g(_LZ, nbat)] = bL[b, 2]
+                s[_g(_TX, nbat)] = Tx
+                s[_g(_TY, nbat)] = Ty
+                s[_g(_TZ, nbat)] = Tz
+                s[_g(_I1, nbat)] = bI[b, 0]
+                s[_g(_I2, nbat)] = bI[b, 1]
+                s[_g(_I3, nbat)] = bI[b, 2]
+                slot[nbat] = b_
+                nbat += 1
+                if nbat == BODY_BATCH:
+                    _flush_clumps(nbat, s, slot, dt, isc, bx, bv, bq, bw, bL, bflag, btheta,
+                                  bfirst, mx, mlev, mpb, mx0, mv, mw, period, bdisp2)
+                    nbat = 0
             else:
-                lx = mlev[k, 0]
-                ly = mlev[k, 1]
-                lz = mlev[k, 2]
-            mlev[k, 0] = lx
-            mlev[k, 1] = ly
-            mlev[k, 2] = lz
-            px = bx[b, 0] + lx
-            py = bx[b, 1] + ly
-            pz = bx[b, 2] + lz
-            mx[k, 0] = px
-            mx[k, 1] = py
-            mx[k, 2] = pz
-            cx, cy, cz = cross(wx, wy, wz, lx, ly, lz)
-            mv[k, 0] = vx + cx
-            mv[k, 1] = vy + cy
-            mv[k, 2] = vz + cz
-            mw[k, 0] = wx
-            mw[k, 1] = wy
-            mw[k, 2] = wz
-            ddx = min_image(px - mx0[k, 0], period[0])
-            ddy = min_image(py - mx0[k, 1], period[1])
-            ddz = min_image(pz - mx0[k, 2], period[2])
-            d2 = ddx * ddx + ddy * ddy + ddz * ddz
-            if d2 > dmax:
-                dmax = d2
-        bdisp2[b] = dmax
+                wx, wy, wz, qw, qx, qy, qz = _rotate_sphere(bw, bq, inv_I[b], b, Tx, Ty, Tz,
+                                                            kinematic, dt, damping, sphere_q)
+                _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt)
+                _place_members(b, bx, bv, flag, qw, qx, qy, qz, wx, wy, wz, bfirst, mx, mlev,
+                               mpb, mx0, mv, mw, period, bdisp2)
+        if nbat > 0:
+            _flush_clumps(nbat, s, slot, dt, isc, bx, bv, bq, bw, bL, bflag, btheta,
+                          bfirst, mx, mlev, mpb, mx0, mv, mw, period, bdisp2)

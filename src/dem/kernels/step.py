@@ -123,7 +123,7 @@ def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock, timers):
                              B.first, B.theta, B.u, B.F, B.T, M.x, M.lever, M.pb, M.x0, M.v, M.w,
                              BUF.f, BUF.t, BUF.c_lo, BUF.c_hi, S.gravity, dt, S.damping,
                              S.mass_scale, S.period,
-                             BUF.disp2, BUF.bad, S.vmax, S.sphere_q)
+                             BUF.disp2, BUF.bad, S.vmax, S.sphere_q, BUF.scratch, BUF.slots)
         if timed:
             c1 = cycles()
             timers[3] += c1 - c0
