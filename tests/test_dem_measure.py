@@ -32,6 +32,32 @@ def test_phi_w_from_hand_built_wall_forces():
     assert ms.normal_stress_error(51.0, 1e5, 0.1 * 5e-3) == pytest.approx(0.02)
 
 
+def test_top_plate_load_eccentricity_of_a_linear_pressure_is_the_kern_formula():
+    """A rigid plate of length L loaded by a linear pressure p(x) = p0 (1 + k (x - c)/(L/2)),
+    sampled by many equal-spaced contacts: its resultant sits at e = k L/6 from the centre
+    (the trapezoid's centroid), so the middle-third limit |e| = L/6 is reached exactly when
+    the pressure falls to zero at one end (k = +-1).  Other walls' contacts are ignored and
+    the sign of f_z (force on the grain: down) does not matter."""
+    L, c, n = 16e-3, 13e-3, 4000
+    x = c - L / 2 + (np.arange(n) + 0.5) * L / n          # cell midpoints
+    for k in (0.0, 0.4, -1.0, 1.0):
+        fz = -(1.0 + k * (x - c) / (L / 2))
+        w_wall = np.r_[np.full(n, 1), [0, 2]]
+        w_point = np.zeros((n + 2, 3))
+        w_point[:n, 0] = x
+        w_point[n:, 0] = (c - L, c + L)                    # bottom and lateral contacts
+        w_force = np.zeros((n + 2, 3))
+        w_force[:n, 2] = fz
+        w_force[n:, 2] = (50.0, 50.0)
+        e = ms.plate_load_eccentricity(w_wall, w_point, w_force, 1, c, L)
+        # the midpoint sum of u^2 over [-1, 1] in n cells is 2/3 - h^2/6 (h = 2/n), so the
+        # sampled resultant sits at k/6 - k h^2/24 (4e-9 below k/6 here)
+        h = 2.0 / n
+        assert e == pytest.approx(k / 6 - k * h * h / 24, rel=1e-9, abs=1e-15)
+    assert ms.MIDDLE_THIRD == pytest.approx(1 / 6)
+    assert math.isnan(ms.plate_load_eccentricity([0], [[0, 0, 0]], [[0, 0, 1.0]], 1, c, L))
+
+
 def test_volumetric_strain_dilation_positive():
     # z_top0 = 20 mm above the valleys, h_g = 0.5 mm: reference height 19.75 mm
     assert ms.volumetric_strain(20.39e-3, 20e-3, 0.5e-3) == pytest.approx(0.39 / 19.75)

@@ -486,6 +486,20 @@ def test_box_lateral_walls_held_or_following_the_top(tmp_path, motion):
 
     Nb, Nt = (residual_mean(h["u_x"], h[c], *cfg.residual)[0] for c in ("N_bottom", "N"))
     assert r["N_bottom_over_N_top_res"] == pytest.approx(Nb / Nt, rel=1e-12)
+    # where the top plate's load sits: the residual states' mean e/L, recomputed here
+    from dem import measure
+    from dem.scenarios.shear_remeasure import residual_state_files
+
+    ecc = []
+    for path in residual_state_files(tmp_path / motion):
+        st = System.load(path)
+        cs = st.contacts()
+        x_mid = 0.5 * cfg.length + st.WS.disp[w["left"], 0]
+        ecc.append(measure.plate_load_eccentricity(cs.w_wall, cs.w_point, cs.w_force,
+                                                   w["top"], x_mid, cfg.length))
+    assert r["top_load_eccentricity"] == pytest.approx(np.mean(ecc), rel=1e-12)
+    assert abs(r["top_load_eccentricity"]) < 0.5          # the resultant lies on the plate
+    assert r["sigma_zz_mid_over_sigma_n"] > 0             # compression at mid-length
     # the core's void ratio (2 d50 off every wall): recomputed from the saved specimen, and
     # below the box's e0, which also counts the grooves and the walls' looser grain layers
     # (the quick box: 0.53 against 0.57, docs/shear_box.md "Void ratio")

@@ -411,6 +411,31 @@ def box_forces_cs(cs, top: int, lateral: Sequence[int]) -> tuple[float, float]:
     return box_forces(cs.w_wall, cs.w_force, top, lateral)
 
 
+#: a rigid plate on a support that takes no tension presses along its whole length only
+#: while its resultant lies in the middle third, |e| <= L/6 (the kern of a rectangle)
+MIDDLE_THIRD = 1.0 / 6.0
+
+
+def plate_load_eccentricity(w_wall, w_point, w_force, plate: int, x_centre: float,
+                            length: float) -> float:
+    """e/L of the normal load on a horizontal plate (the shear box's top plate): e = the
+    x of the resultant of the grains' vertical forces on it, sum |f_z| x_c / sum |f_z|
+    over its contacts, minus the plate's centre ``x_centre`` [m]; L = ``length`` [m].
+    e > 0: the load sits towards +x (the front of the moving box).  NaN without contacts.
+
+    Why: in a box sheared by its lateral walls, the push of the rear wall at a height above
+    the bottom wall's shear force is a couple, balanced by moving the vertical load towards
+    the rear; once |e|/L > :data:`MIDDLE_THIRD` the plate no longer presses along the whole
+    length and the mid-length sand carries a fraction of sigma_n (docs/shear_box.md)."""
+    sel = np.asarray(w_wall) == plate
+    fz = np.abs(np.asarray(w_force, float).reshape(-1, 3)[sel, 2])
+    F = float(fz.sum())
+    if F <= 0.0:
+        return float("nan")
+    xc = np.asarray(w_point, float).reshape(-1, 3)[sel, 0]
+    return (float((fz * xc).sum()) / F - x_centre) / length
+
+
 # ------------------------------------------------------ stress, paper eq 6 (§7.6)
 
 

@@ -202,6 +202,17 @@ def _store_spin(bw, btheta, b, wx, wy, wz, dt):
 
 
 @njit(**JIT, inline="always")
+def _store_load(bF, bT, b, Fx, Fy, Fz, Tx, Ty, Tz):
+    """Record body b's total force [N] and torque [N m] of this step in bF, bT."""
+    bF[b, 0] = Fx
+    bF[b, 1] = Fy
+    bF[b, 2] = Fz
+    bT[b, 0] = Tx
+    bT[b, 1] = Ty
+    bT[b, 2] = Tz
+
+
+@njit(**JIT, inline="always")
 def _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt):
     _store_spin(bw, btheta, b, wx, wy, wz, dt)
     bq[b, 0] = qw
@@ -228,12 +239,7 @@ def integrate_spheres(bx, bv, bq, bw, bm, inv_m, inv_I, bflag, btheta, bu, bF, b
     sum the chunk loads (and zero the buffers), integrate, write bF/bT, bdisp2 and bbad."""
     for b in prange(bx.shape[0]):
         Fx, Fy, Fz, Tx, Ty, Tz = _take_load(f_buf, t_buf, b, c_lo, c_hi)
-        bF[b, 0] = Fx
-        bF[b, 1] = Fy
-        bF[b, 2] = Fz
-        bT[b, 0] = Tx
-        bT[b, 1] = Ty
-        bT[b, 2] = Tz
+        _store_load(bF, bT, b, Fx, Fy, Fz, Tx, Ty, Tz)
         kinematic = (bflag[b] & 2) != 0
         _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, bm[b], inv_m[b], kinematic, gravity, dt,
                    damping, period, vmax)
@@ -437,12 +443,7 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, inv_m, inv_I, bflag, bfirst, bt
                 Tx += tx + ux
                 Ty += ty + uy
                 Tz += tz + uz
-            bF[b, 0] = Fx
-            bF[b, 1] = Fy
-            bF[b, 2] = Fz
-            bT[b, 0] = Tx
-            bT[b, 1] = Ty
-            bT[b, 2] = Tz
+            _store_load(bF, bT, b, Fx, Fy, Fz, Tx, Ty, Tz)
             flag = bflag[b]
             kinematic = (flag & 2) != 0
             _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, bm[b], inv_m[b], kinematic,

@@ -155,12 +155,32 @@ def residual_profile(run: "ShearRun") -> dict:
             "samples": len(kin)}
 
 
+def _mean_sigma(samples: list):
+    """The residual samples' mean eq-6 stress profile (n_cells, 3, 3) over the cells common
+    to all of them, or None without samples."""
+    n_cells = min((len(x["sigma"]) for x in samples), default=0)
+    return (np.mean([np.asarray(x["sigma"])[:n_cells] for x in samples], axis=0)
+            if samples else None)
+
+
+def mid_sigma_zz_ratio(z, sig, cfg) -> float | None:
+    """sigma_zz / sigma_n of the mid-length column: the mean eq-6 sigma_zz of the profile
+    cells from 2 d50 above the tooth tips to 2 d50 below the highest common cell (the
+    residual window's mean).  1 in a box whose top plate presses evenly; in a short box
+    the rear wall's couple moves the load to the rear and this falls well below 1
+    (docs/shear_box.md, "Where the load goes")."""
+    if sig is None or not len(sig):
+        return None
+    z = np.asarray(z, float)[:len(sig)]
+    szz = np.asarray(sig)[:len(z), 2, 2]
+    m = (z >= cfg.h_g + 2 * cfg.d50) & (z <= z[-1] - 2 * cfg.d50) & np.isfinite(szz)
+    return _finite(float(np.mean(szz[m])) / cfg.sigma_n) if m.any() else None
+
+
 def _write_profiles(run: "ShearRun", p: dict, folder) -> None:
     """profiles.csv: the residual-window means of the profiles and of the eq-6 stress."""
-    cfg, samples = run.cfg, run.state["residual_samples"]
-    n_cells = min((len(x["sigma"]) for x in samples), default=0)
-    sig = (np.mean([np.asarray(x["sigma"])[:n_cells] for x in samples], axis=0)
-           if samples else None)
+    cfg = run.cfg
+    sig = _mean_sigma(run.state["residual_samples"])
     z = np.asarray(p["z"])
     cols = {"h": z, "h_d50": z / cfg.d50, "u_x": p["u"], "omega": p["omega"],
             "omega_d50_over_u": p["omega_d50_over_u"], "void_ratio": p["void_ratio"],
@@ -217,7 +237,9 @@ def _results(run: "ShearRun", h: dict, p: dict) -> dict:
             window=min(PEAK_WINDOW, PEAK_WINDOW_FRACTION * cfg.u_max), residual=cfg.residual)
     dh = res_mean("z_top")
     dh = dh - run.sp.info["z_top0"] if dh is not None else None
-    means = _interface_means(run.state["residual_samples"], cfg.d50)
+    samples = run.state["residual_samples"]
+    means = _interface_means(samples, cfg.d50)
+    ecc = [x["top_e_over_L"] for x in samples if "top_e_over_L" in x]
     Tb, Nb = res_mean("T_bottom"), res_mean("N_bottom")
     return {
         "phi_peak_deg": _finite(pr.peak), "u_peak": _finite(pr.u_peak),
@@ -238,6 +260,8 @@ def _results(run: "ShearRun", h: dict, p: dict) -> dict:
                                else res_mean("phi_bottom_deg")),
         "phi_bottom_peak_deg": _finite(bottom.peak) if bottom is not None else None,
         "N_bottom_over_N_top_res": res_ratio("N_bottom", "N") if cfg.mode == "box" else None,
+        "sigma_zz_mid_over_sigma_n": mid_sigma_zz_ratio(p["z"], _mean_sigma(samples), cfg),
+        "top_load_eccentricity": (_finite(float(np.nanmean(ecc))) if ecc else None),
         "sigma_n_err_res": res_mean("sigma_n_err"),
         "sigma_n_err_max": max_sigma_n_error(u, h["sigma_n_err"]),
         "leaked_grains": int(np.max(h["leaked"])) if len(h["leaked"]) else 0,

@@ -230,9 +230,13 @@ class ShearRun:
         sig, _ = measure.eq6_stress_profile(cells, s.B.x, S)
         kin = self.kinematics(cs, cells)
         Z = measure.coordination_cs(cs, s.n_bodies, s.M.body)
+        extra = {}
+        if not periodic:
+            extra["top_e_over_L"] = measure.plate_load_eccentricity(
+                cs.w_wall, cs.w_point, cs.w_force, sp.top, self.x_mid(), cfg.length)
         return {"n": f.n, "t": f.t, "m": f.m, "sigma": sig, "C_readings": readings,
                 "coordination": Z.Z, "coordination_mech": wall_measures.mechanical_coordination(Z.contacts),
-                **kin}
+                **kin, **extra}
 
     def kinematics(self, cs, cells) -> dict:
         """u_x, omega and void-ratio profiles and the wall grains' mean slip and rotation of
