@@ -27,6 +27,11 @@ model, our values beside the paper's, then the issue's checks:
   paper's C at R_n = 0.1 and 0.01;
 * at least 3 seeds per case, and every R_n of Table 2 run.
 
+The table also shows where the top plate's load sits (``top_load_eccentricity``, e/L; beyond
+1/6 the plate no longer presses along the whole length) and the mid-length sigma_zz/sigma_n
+(``sigma_zz_mid_over_sigma_n``): the load under which the measuring cell was sheared
+(docs/shear_box.md, "Where the load goes"; '–' for runs measured before 2026-12-24).
+
 Exit status 0 when every check of every model holds, 1 otherwise, 2 on bad input (no such
 folder, no finished run).  The YADE side-by-side is benchmarks/yade_shear/compare.py.
 """
@@ -151,8 +156,8 @@ def table(model: str, agg, ctx: "Context") -> str:
 
     rows = ["| R_n | seeds | φ_w peak / res [°] | bottom-wall φ peak / res [°] | Table 2 [°] "
             "| N_b/N_top | B / paper | t_s [d50] / paper | zone | A / paper | C / paper "
-            "| Δh/20 mm / Table 2 ε_v [%] | e0 |",
-            "|---" * 13 + "|"]
+            "| Δh/20 mm / Table 2 ε_v [%] | e0 | top load e/L | σ_zz mid / σ_n |",
+            "|---" * 15 + "|"]
     for g in sorted((g for g in agg.groups if g.model == model), key=lambda g: -g.Rn):
         rn = g.Rn
 
@@ -176,7 +181,8 @@ def table(model: str, agg, ctx: "Context") -> str:
             f"| {'/'.join(sorted(ctx.zone(g)))} "
             f"| {pm('A', '{:.3g}')} / {p('A')} | {pm('C', '{:.3g}')} / {p('C')} "
             f"| {pm('eps_v_paper_res', '{:.2f}', 100.0)} / {'–' if ev is None else f'{100 * ev:g}'} "
-            f"| {_f(ctx.e0.get((model, rn)), '{:.3f}')} |")
+            f"| {_f(ctx.e0.get((model, rn)), '{:.3f}')} "
+            f"| {pm('top_load_eccentricity', '{:.2f}')} | {pm('sigma_zz_mid_over_sigma_n', '{:.2f}')} |")
     return "\n".join(rows)
 
 
