@@ -527,3 +527,33 @@ def test_runaway_in_the_preparation_saves_the_state_in_the_run_folder(tmp_path, 
         sb.run_shear(cfg, tmp_path / "r", progress=False, log=lambda *a: None)
     assert (tmp_path / "r" / "failed_state.npz").exists()
     assert not (tmp_path / "failed_state.npz").exists()
+
+
+def test_box_load_columns_integrate_to_the_servo_load(tmp_path):
+    """benchmarks/box_load_x.py: the top plate's column pressures of a box run, times the
+    column areas, add up to the plate's contact load averaged over the residual states: no
+    contact falls outside the columns.  (The load itself is the servo's; the tiny preset's
+    fast loading swings it by up to 36 % between history rows, so it is not checked here.)"""
+    from dem.scenarios.shear_remeasure import residual_state_files
+    from dem.system import System
+    from script_loader import load_script
+
+    cfg = sb.make_config("tiny", Rn=1.0, model="spheres", overrides={"mode": "box", "threads": 1})
+    sb.run_shear(cfg, tmp_path / "box", progress=False, log=lambda *a: None)
+    c = load_script("benchmarks", "box_load_x").load_columns(str(tmp_path / "box"), columns=4)
+    N = float(np.sum(c["p_top"]) * cfg.length * cfg.width / 4)
+    top = json.loads((tmp_path / "box" / "specimen.json").read_text())["walls"]["top"]
+    contact_N = []
+    for path in residual_state_files(tmp_path / "box"):
+        cs = System.load(path).contacts()
+        contact_N.append(float(np.abs(cs.w_force[cs.w_wall == top, 2]).sum()))
+    assert N == pytest.approx(np.mean(contact_N), rel=1e-12)
+    assert c["states"] == cfg.residual_snapshots and len(c["x"]) == 4
+
+
+def test_box_load_columns_refuse_a_periodic_run(tiny_run):
+    from script_loader import load_script
+
+    _, root, _ = tiny_run
+    with pytest.raises(ValueError, match="box-mode"):
+        load_script("benchmarks", "box_load_x").load_columns(str(root / "a"))
