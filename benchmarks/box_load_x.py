@@ -13,8 +13,11 @@ under a fraction of sigma_n (``sigma_zz_mid_over_sigma_n``).  For each run this 
 column of the box (x from its rear wall, box mode only), the top plate's and the bottom
 wall's vertical pressure [kPa] from their contact forces and the grains' eq-6 sigma_zz,
 sigma_xx, sigma_xz [kPa] (compression positive) in two height bands: 2 d50 above the tips
-to mid-height, and mid-height to 2 d50 below the top.  Needs the run folder's config.json
-and residual_KK.npz states (``save_residual_states``, the default).
+to mid-height, and mid-height to 2 d50 below the top; and t_s and the height of the
+rotation peak of each column's mean rotation profile (1 d50 cells over the column's length
+and the full width, the 5 % rule of docs/measurements.md): the spread of the zone along
+the box.  Needs the run folder's config.json and residual_KK.npz states
+(``save_residual_states``, the default).
 """
 from __future__ import annotations
 
@@ -29,7 +32,7 @@ def load_columns(folder: str, columns: int = 8) -> dict:
     run's ``config``."""
     import numpy as np
 
-    from dem import measure
+    from dem import measure, wall_measures
     from dem.scenarios.shear_config import ShearBoxConfig
     from dem.scenarios.shear_remeasure import residual_state_files
     from dem.system import System
@@ -45,7 +48,7 @@ def load_columns(folder: str, columns: int = 8) -> dict:
     L, D, d50 = cfg.length, cfg.width, cfg.d50
     edges = np.linspace(0.0, L, columns + 1)
     area = np.diff(edges) * D
-    p_top, p_bot, sig = [], [], []
+    p_top, p_bot, sig, omega = [], [], [], []
     for path in files:
         s = System.load(path, threads=1)
         cs = s.contacts()
@@ -68,10 +71,25 @@ def load_columns(folder: str, columns: int = 8) -> dict:
                 m = (xs >= edges[k]) & (xs < edges[k + 1]) & (X[:, 2] >= lo) & (X[:, 2] < hi)
                 one[b, k] = measure.eq6_stress(S, area[k] * (hi - lo), m)
         sig.append(one)
+        # the rotation profile of each column (1 d50 cells over the column's length)
+        om = []
+        for k in range(columns):
+            cells = measure.profile_cells(x_rear + 0.5 * (edges[k] + edges[k + 1]), 0.5 * D, D,
+                                          d50, z_top - d50,
+                                          cell=((edges[k + 1] - edges[k]) / d50, None, 1))
+            om.append(np.asarray(measure.cell_mean(cells, X, s.B.theta[:, 1]).mean, float))
+            z_cells = np.asarray(cells.z, float)
+        omega.append((z_cells, om))
     sig = np.mean(sig, axis=0)
+    n_z = min(len(z) for z, _ in omega)
+    zones = []
+    for k in range(columns):
+        om_k = np.nanmean([o[k][:n_z] for _, o in omega], axis=0)
+        zones.append(wall_measures.shear_zone(omega[0][0][:n_z], om_k, cfg.h_g, d50))
     return {"x": 0.5 * (edges[1:] + edges[:-1]), "p_top": np.mean(p_top, axis=0),
             "p_bottom": np.mean(p_bot, axis=0),
-            "bands": [("lower", sig[0]), ("upper", sig[1])], "config": cfg, "states": len(files)}
+            "bands": [("lower", sig[0]), ("upper", sig[1])], "zones": zones,
+            "config": cfg, "states": len(files)}
 
 
 def table(folder: str, columns: int = 8) -> str:
@@ -80,7 +98,7 @@ def table(folder: str, columns: int = 8) -> str:
     cfg = c["config"]
     kpa = 1e-3
     head = ["x / L", "top plate p", "bottom wall p"] + [
-        f"{name} σ_zz / σ_xx / σ_xz" for name, _ in c["bands"]]
+        f"{name} σ_zz / σ_xx / σ_xz" for name, _ in c["bands"]] + ["t_s [d50] / ω peak at [d50]"]
     rows = [f"{folder} ({cfg.model}, R_n = {cfg.Rn:g}, L = {cfg.length * 1e3:g} mm, "
             f"{c['states']} residual states; kPa, σ_n = {cfg.sigma_n * kpa:g})", "",
             "| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
@@ -88,6 +106,8 @@ def table(folder: str, columns: int = 8) -> str:
         cells = [f"{x / cfg.length:.3f}", f"{c['p_top'][k] * kpa:.0f}", f"{c['p_bottom'][k] * kpa:.0f}"]
         for _, sg in c["bands"]:
             cells.append(f"{sg[k, 2, 2] * kpa:.0f} / {sg[k, 0, 0] * kpa:.0f} / {sg[k, 0, 2] * kpa:.0f}")
+        zn = c["zones"][k]
+        cells.append(f"{zn.t_s / cfg.d50:.1f} / {zn.z_peak / cfg.d50:.1f}")
         rows.append("| " + " | ".join(cells) + " |")
     return "\n".join(rows)
 
