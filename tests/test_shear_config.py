@@ -206,3 +206,12 @@ def test_shear_cli_refuses_bad_values_in_one_line(tmp_path, capsys, args, match)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and match in err[0] and err[0].startswith("dembc shear: error:"), err
     assert not out.exists()
+
+
+def test_long_preset_is_the_quick_box_at_the_papers_length():
+    """`long` differs from `quick` only in the box length, the paper's 100 mm (P section 4.1),
+    so that the two presets isolate the length's effect (docs/shear_box.md)."""
+    quick = sb.make_config("quick", 1.0, "spheres").to_dict()
+    long = sb.make_config("long", 1.0, "spheres").to_dict()
+    assert {k for k in quick if quick[k] != long[k]} == {"length"}
+    assert long["length"] == sb.make_config("paper", 1.0, "spheres").length == 0.1

@@ -146,6 +146,11 @@ PRESETS = {
     "quick": dict(mode="box", length=16e-3, width=3e-3, height=10e-3, u_max=5e-3,
                   residual=(4e-3, 5e-3), dt_safety=0.7,
                   inertial_number=6.5e-4),
+    # the quick box at the paper's length (docs/shear_box.md, "What the quick box does not
+    # reproduce"): the zone's thickness needs it (spheres at R_n = 1: t_s 11.0 d50 against
+    # 6.2 at 16 mm); about 6x the quick box's cost
+    "long": dict(mode="box", length=0.1, width=3e-3, height=10e-3, u_max=5e-3,
+                 residual=(4e-3, 5e-3), dt_safety=0.7, inertial_number=6.5e-4),
     # the reduced test before 2026-12-18: periodic in x with a rough top plate (an infinite
     # interface between two rough walls: the zone may leave the bottom wall on rough walls)
     "quick_periodic": dict(mode="periodic", length=8e-3, width=3e-3, height=10e-3, u_max=7e-3,
