@@ -16,7 +16,8 @@ sigma_xx, sigma_xz [kPa] (compression positive) in two height bands: 2 d50 above
 to mid-height, and mid-height to 2 d50 below the top; and t_s and the height of the
 rotation peak of each column's mean rotation profile (1 d50 cells over the column's length
 and the full width, the 5 % rule of docs/measurements.md): the spread of the zone along
-the box.  Needs the run folder's config.json and residual_KK.npz states
+the box.  A column wider than the paper's 5 d50 cell reads a wider zone where the zone's
+height varies along x (its mean profile averages over the variation).  Needs the run folder's config.json and residual_KK.npz states
 (``save_residual_states``, the default).
 """
 from __future__ import annotations
