@@ -75,8 +75,8 @@ class YadeState(ShearRun):
             B=SimpleNamespace(x=X, theta=np.asarray(z["theta"], float), u=np.asarray(z["u"], float)),
             M=SimpleNamespace(x=X, rad=np.asarray(z["rad"], float), body=np.arange(n)),
             n_bodies=n, contacts=lambda: cs)
-        self.sp = SimpleNamespace(system=system, walls=walls, info={"z_top0": z_top0},
-                                  top_height=lambda: float(z["z_top"]))
+        self.sp = SimpleNamespace(system=system, walls=walls, top=walls["top"],
+                                  info={"z_top0": z_top0}, top_height=lambda: float(z["z_top"]))
         self._u, self._x_mid = float(z["u_box"]), float(z["x_mid"])
         self.state = {}
 

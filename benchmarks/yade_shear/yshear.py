@@ -10,7 +10,10 @@
 # (stop earlier than the run's u_max; the rows are dembc's first rows), HISTORY (1: start with dembc's contact shear forces
 # and rolling moments, 0: fresh contacts), KW_EVERY (steps between refreshes of the top
 # wall's contact stiffness K_w, 1), ROT_EVERY (steps between rotation increments, 500),
-# TIMING (1: seconds per engine in yade_run.json, to split C++ from Python).
+# TIMING (1: seconds per engine in yade_run.json, to split C++ from Python), CKPT_EVERY_S
+# (seconds of wall time between checkpoints, 600; 0: none).  A run stopped for any reason
+# resumes from its last checkpoint when started again with the same DIR and OUT
+# (yade_checkpoint.json names the saved simulation, written last and atomically).
 #
 # Contact law (dembc src/dem/kernels/pairs.py, walls.py = paper eqs 1-4):
 #   CohFrictMat + Ip2_CohFrictMat_CohFrictMat_CohFrictPhys + Law2_ScGeom6D_CohFrictPhys_
@@ -68,6 +71,9 @@ HISTORY = os.environ.get('HISTORY', '1') == '1'
 KW_EVERY = max(1, int(os.environ.get('KW_EVERY', '1')))
 ROT_EVERY = max(1, int(os.environ.get('ROT_EVERY', '500')))
 TIMING = os.environ.get('TIMING', '0') == '1'
+CKPT_EVERY_S = float(os.environ.get('CKPT_EVERY_S', '600'))
+#: the checkpoint's index file in OUT (it names the saved scene and arrays)
+CKPT_META = 'yade_checkpoint.json'
 if not 0 < UMAX <= SH['u_max'] + 1e-12:
     sys.stderr.write('yshear: UMAX = %g m must be in (0, u_max = %g]\n' % (UMAX, SH['u_max']))
     sys.exit(2)
@@ -110,164 +116,186 @@ def glob(v):
     return np.array([v[0] - SHIFT[0], v[1], v[2] - SHIFT[2]])
 
 
-# ---- materials
-def wall_material(m, f, g):
-    """Box material reproducing dembc's wall (reference radius f r) against grain material g."""
-    bh = 2 * m['beta'] * g['beta'] / (m['beta'] + g['beta']) if m['beta'] > 0 and g['beta'] > 0 else 0.0
-    target = f * bh   # the harmonic mean of alphaKr that YADE's box (R = r) needs
-    if target <= 0:
-        a = 0.0
-    elif target < 2 * g['beta'] * (1 - 1e-12):
-        a = target * g['beta'] / (2 * g['beta'] - target)
-    else:
-        a = ALPHA_BIG * g['beta']
-    eta = f * m['eta'] if m['eta'] >= 0 else -1.0
-    return O.materials.append(CohFrictMat(
-        young=f * m['E'], poisson=m['nu'], frictionAngle=math.radians(m['friction_deg']),
-        density=m['density'], alphaKr=a, alphaKtw=0.0, etaRoll=eta, etaTwist=-1.0,
-        momentRotationLaw=m['rolling'], isCohesive=False, fragile=True))
+RESUME = CKPT_EVERY_S > 0 and os.path.isfile(os.path.join(OUT, CKPT_META))
+if RESUME:   # the simulation and the Python-side state of the last checkpoint
+    CK = json.load(open(os.path.join(OUT, CKPT_META)))
+    CKA = np.load(os.path.join(OUT, CK['arrays']))
+    O.load(os.path.join(OUT, CK['scene']))
+    BOTTOM, TOP, LEFT, RIGHT = CK['bottom'], CK['top'], CK['left'], CK['right']
+    n_real, matched = CK['contacts_start'], CK['histories_matched']
+    servo_runner, rot_runner = O.engines[3], O.engines[5]
+    WALL_OF = {i: 'bottom' for i in BOTTOM}
+    WALL_OF.update({TOP: 'top', LEFT: 'left', RIGHT: 'right'})
+    WALL_ID = {k: W[k]['id'] for k in W}
+    assert isinstance(servo_runner, PyRunner) and isinstance(rot_runner, PyRunner)
+    print('resumed from %s at u_x = %.4f mm (step %d)' % (CK['scene'], 1e3 * CK['u_x'], CK['iter']))
+else:
+    # ---- materials
+    def wall_material(m, f, g):
+        """Box material reproducing dembc's wall (reference radius f r) against grain material g."""
+        bh = 2 * m['beta'] * g['beta'] / (m['beta'] + g['beta']) if m['beta'] > 0 and g['beta'] > 0 else 0.0
+        target = f * bh   # the harmonic mean of alphaKr that YADE's box (R = r) needs
+        if target <= 0:
+            a = 0.0
+        elif target < 2 * g['beta'] * (1 - 1e-12):
+            a = target * g['beta'] / (2 * g['beta'] - target)
+        else:
+            a = ALPHA_BIG * g['beta']
+        eta = f * m['eta'] if m['eta'] >= 0 else -1.0
+        return O.materials.append(CohFrictMat(
+            young=f * m['E'], poisson=m['nu'], frictionAngle=math.radians(m['friction_deg']),
+            density=m['density'], alphaKr=a, alphaKtw=0.0, etaRoll=eta, etaTwist=-1.0,
+            momentRotationLaw=m['rolling'], isCohesive=False, fragile=True))
 
 
-G = sp['grain_material']
-grain = O.materials.append(CohFrictMat(
-    young=G['E'], poisson=G['nu'], frictionAngle=math.radians(G['friction_deg']),
-    density=G['density'], alphaKr=G['beta'], alphaKtw=0.0, etaRoll=G['eta'], etaTwist=-1.0,
-    momentRotationLaw=G['rolling'], isCohesive=False, fragile=True))
-wmat = {k: wall_material(W[k]['material'], W[k]['radius_factor'], G) for k in W}
+    G = sp['grain_material']
+    grain = O.materials.append(CohFrictMat(
+        young=G['E'], poisson=G['nu'], frictionAngle=math.radians(G['friction_deg']),
+        density=G['density'], alphaKr=G['beta'], alphaKtw=0.0, etaRoll=G['eta'], etaTwist=-1.0,
+        momentRotationLaw=G['rolling'], isCohesive=False, fragile=True))
+    wmat = {k: wall_material(W[k]['material'], W[k]['radius_factor'], G) for k in W}
 
-# ---- grains (ids 0..N-1 = dembc member = grain index)
-x, bv, bw, bm, bI = d['x'], d['bv'], d['bw'], d['bm'], d['bI']
-for k in range(N):
-    b = utils.sphere(tuple(Vector3(*x[k]) + SHIFT), float(rad[k]), material=grain)
-    b.state.mass = float(bm[k]) * s_mass
-    b.state.inertia = Vector3(*bI[k]) * s_mass
-    b.state.vel = Vector3(*bv[k])
-    b.state.angVel = Vector3(*bw[k])
-    O.bodies.append(b)
+    # ---- grains (ids 0..N-1 = dembc member = grain index)
+    x, bv, bw, bm, bI = d['x'], d['bv'], d['bw'], d['bm'], d['bI']
+    for k in range(N):
+        b = utils.sphere(tuple(Vector3(*x[k]) + SHIFT), float(rad[k]), material=grain)
+        b.state.mass = float(bm[k]) * s_mass
+        b.state.inertia = Vector3(*bI[k]) * s_mass
+        b.state.vel = Vector3(*bv[k])
+        b.state.angVel = Vector3(*bw[k])
+        O.bodies.append(b)
 
-# ---- walls
-YW = (2 * Y_MARGIN_WIDTHS + 1) * D
-
-
-def add_box(centre, ext, angle, mat):
-    return O.bodies.append(utils.box(center=tuple(Vector3(*centre) + SHIFT), extents=ext,
-                                     orientation=Quaternion(Vector3(0, 1, 0), angle),
-                                     fixed=True, material=mat, wire=True))
+    # ---- walls
+    YW = (2 * Y_MARGIN_WIDTHS + 1) * D
 
 
-def segments(px, pz):
-    """The polyline with collinear neighbours merged: [(xa, za, xb, zb)]."""
-    pts = [(px[0], pz[0])]
-    for k in range(1, len(px) - 1):
-        (ax, az), (bx_, bz_), (cx, cz) = pts[-1], (px[k], pz[k]), (px[k + 1], pz[k + 1])
-        cr = (bx_ - ax) * (cz - az) - (bz_ - az) * (cx - ax)
-        if abs(cr) > COLLINEAR_TOL * ((cx - ax) ** 2 + (cz - az) ** 2):
-            pts.append((bx_, bz_))
-    pts.append((px[-1], pz[-1]))
-    return [(pts[k][0], pts[k][1], pts[k + 1][0], pts[k + 1][1]) for k in range(len(pts) - 1)]
+    def add_box(centre, ext, angle, mat):
+        return O.bodies.append(utils.box(center=tuple(Vector3(*centre) + SHIFT), extents=ext,
+                                         orientation=Quaternion(Vector3(0, 1, 0), angle),
+                                         fixed=True, material=mat, wire=True))
 
 
-BOTTOM = []
-for xa, za, xb, zb in segments(d['bottom_x'], d['bottom_z']):
-    ln = math.hypot(xb - xa, zb - za)
-    nx, nz = -(zb - za) / ln, (xb - xa) / ln          # outward (upward) normal
-    ang = -math.atan2(zb - za, xb - xa)               # box x -> the segment, box z -> the normal
-    q = Quaternion(Vector3(0, 1, 0), ang)
-    assert (q * Vector3(0, 0, 1) - Vector3(nx, 0, nz)).norm() < 1e-12
-    BOTTOM.append(add_box((0.5 * (xa + xb) - TH * nx, 0.5 * D, 0.5 * (za + zb) - TH * nz),
-                          (0.5 * ln, 0.5 * YW, TH), ang, wmat['bottom']))
-xt0, xt1 = W['bottom']['x_lo'], W['bottom']['x_hi']
-TOP = add_box((0.5 * (xt0 + xt1), 0.5 * D, W['top']['z'] + TH), (0.5 * (xt1 - xt0), 0.5 * YW, TH), 0.0,
-              wmat['top'])
-LAT = {}
-for k, side in (('left', -1), ('right', 1)):
-    w = W[k]
-    LAT[k] = add_box((w['x'] + side * TH, 0.5 * D, 0.5 * (w['z_lo'] + w['z_hi'])),
-                     (TH, 0.5 * YW, 0.5 * (w['z_hi'] - w['z_lo'])), 0.0, wmat[k])
-LEFT, RIGHT = LAT['left'], LAT['right']
-WALL_OF = {i: 'bottom' for i in BOTTOM}
-WALL_OF.update({TOP: 'top', LEFT: 'left', RIGHT: 'right'})
-WALL_ID = {k: W[k]['id'] for k in W}
+    def segments(px, pz):
+        """The polyline with collinear neighbours merged: [(xa, za, xb, zb)]."""
+        pts = [(px[0], pz[0])]
+        for k in range(1, len(px) - 1):
+            (ax, az), (bx_, bz_), (cx, cz) = pts[-1], (px[k], pz[k]), (px[k + 1], pz[k + 1])
+            cr = (bx_ - ax) * (cz - az) - (bz_ - az) * (cx - ax)
+            if abs(cr) > COLLINEAR_TOL * ((cx - ax) ** 2 + (cz - az) ** 2):
+                pts.append((bx_, bz_))
+        pts.append((px[-1], pz[-1]))
+        return [(pts[k][0], pts[k][1], pts[k + 1][0], pts[k + 1][1]) for k in range(len(pts) - 1)]
 
-collider = InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Box_Aabb()], verletDist=-0.5,
-                                 allowBiggerThanPeriod=True)
-iloop = InteractionLoop([Ig2_Sphere_Sphere_ScGeom6D(updateRotations=False), Ig2_Box_Sphere_ScGeom6D()],
-                        [Ip2_CohFrictMat_CohFrictMat_CohFrictPhys()],
-                        [Law2_ScGeom6D_CohFrictPhys_CohesionMoment(useIncrementalForm=True,
-                                                                   always_use_moment_law=True)])
-servo_runner = PyRunner(iterPeriod=1, command='servo()', dead=True)
-g = sp['gravity']
-newton = NewtonIntegrator(damping=sp['damping'], gravity=Vector3(*g) / s_mass)
-rot_runner = PyRunner(iterPeriod=ROT_EVERY, command='accumulate_rotation()', dead=True)
-O.engines = [ForceResetter(), collider, iloop, servo_runner, newton, rot_runner]
 
-# ---- step 0: the contacts (at dt = DRY_DT nothing moves), then dembc's contact histories.
-# NewtonIntegrator must run in it: YADE's ForceResetter leaves the forces of steps without a
-# NewtonIntegrator run in the container (they were summed into the next step's, measured)
-O.dt = DRY_DT
-O.step()
-O.dt = sp['dt']
-n_real = {'pairs': 0, 'bottom': 0, 'top': 0, 'left': 0, 'right': 0}
-matched = {'pairs': 0, 'walls': 0}
-pair_hist = {}
-if HISTORY:
-    for i, j, fs, mr in zip(d['p_i'], d['p_j'], d['p_fs'], d['p_mr']):
-        pair_hist[(int(i), int(j))] = (fs, mr)
-wall_hist = {}
-for k in range(len(d['w_member'])):
-    wall_hist.setdefault(int(d['w_member'][k]), []).append(k)
-used = set()
-inv_wall = {v: k for k, v in WALL_ID.items()}
-for I in O.interactions:
-    if not I.isReal:
-        continue
-    a, b = I.id1, I.id2
-    if a < N and b < N:
-        n_real['pairs'] += 1
-        fs = mr = None
-        if (a, b) in pair_hist:
-            fs, mr = pair_hist[(a, b)]
-        elif (b, a) in pair_hist:
-            fs, mr = pair_hist[(b, a)]
-            fs, mr = -fs, -mr
-        if fs is not None:
-            matched['pairs'] += 1
-        I.phys.shearForce = Vector3(*fs) if fs is not None else Vector3.Zero
-        I.phys.moment_bending = Vector3(*mr) if mr is not None else Vector3.Zero
-        continue
-    wall, sph = (a, b) if a >= N else (b, a)
-    assert I.id2 == sph, 'box-sphere interactions have the box as id1'
-    name = WALL_OF[wall]
-    n_real[name] += 1
-    best, bd = None, 0.2 * float(rad[sph])   # the nearest dembc contact of this sphere and wall
-    cp = glob(I.geom.contactPoint)
-    for k in wall_hist.get(sph, []) if HISTORY else []:
-        if k in used or inv_wall[int(d['w_wall'][k])] != name:
+    BOTTOM = []
+    for xa, za, xb, zb in segments(d['bottom_x'], d['bottom_z']):
+        ln = math.hypot(xb - xa, zb - za)
+        nx, nz = -(zb - za) / ln, (xb - xa) / ln          # outward (upward) normal
+        ang = -math.atan2(zb - za, xb - xa)               # box x -> the segment, box z -> the normal
+        q = Quaternion(Vector3(0, 1, 0), ang)
+        assert (q * Vector3(0, 0, 1) - Vector3(nx, 0, nz)).norm() < 1e-12
+        BOTTOM.append(add_box((0.5 * (xa + xb) - TH * nx, 0.5 * D, 0.5 * (za + zb) - TH * nz),
+                              (0.5 * ln, 0.5 * YW, TH), ang, wmat['bottom']))
+    xt0, xt1 = W['bottom']['x_lo'], W['bottom']['x_hi']
+    TOP = add_box((0.5 * (xt0 + xt1), 0.5 * D, W['top']['z'] + TH), (0.5 * (xt1 - xt0), 0.5 * YW, TH), 0.0,
+                  wmat['top'])
+    LAT = {}
+    for k, side in (('left', -1), ('right', 1)):
+        w = W[k]
+        LAT[k] = add_box((w['x'] + side * TH, 0.5 * D, 0.5 * (w['z_lo'] + w['z_hi'])),
+                         (TH, 0.5 * YW, 0.5 * (w['z_hi'] - w['z_lo'])), 0.0, wmat[k])
+    LEFT, RIGHT = LAT['left'], LAT['right']
+    WALL_OF = {i: 'bottom' for i in BOTTOM}
+    WALL_OF.update({TOP: 'top', LEFT: 'left', RIGHT: 'right'})
+    WALL_ID = {k: W[k]['id'] for k in W}
+
+    collider = InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Box_Aabb()], verletDist=-0.5,
+                                     allowBiggerThanPeriod=True)
+    iloop = InteractionLoop([Ig2_Sphere_Sphere_ScGeom6D(updateRotations=False), Ig2_Box_Sphere_ScGeom6D()],
+                            [Ip2_CohFrictMat_CohFrictMat_CohFrictPhys()],
+                            [Law2_ScGeom6D_CohFrictPhys_CohesionMoment(useIncrementalForm=True,
+                                                                       always_use_moment_law=True)])
+    servo_runner = PyRunner(iterPeriod=1, command='servo()', dead=True)
+    g = sp['gravity']
+    newton = NewtonIntegrator(damping=sp['damping'], gravity=Vector3(*g) / s_mass)
+    rot_runner = PyRunner(iterPeriod=ROT_EVERY, command='accumulate_rotation()', dead=True)
+    O.engines = [ForceResetter(), collider, iloop, servo_runner, newton, rot_runner]
+
+    # ---- step 0: the contacts (at dt = DRY_DT nothing moves), then dembc's contact histories.
+    # NewtonIntegrator must run in it: YADE's ForceResetter leaves the forces of steps without a
+    # NewtonIntegrator run in the container (they were summed into the next step's, measured)
+    O.dt = DRY_DT
+    O.step()
+    O.dt = sp['dt']
+    n_real = {'pairs': 0, 'bottom': 0, 'top': 0, 'left': 0, 'right': 0}
+    matched = {'pairs': 0, 'walls': 0}
+    pair_hist = {}
+    if HISTORY:
+        for i, j, fs, mr in zip(d['p_i'], d['p_j'], d['p_fs'], d['p_mr']):
+            pair_hist[(int(i), int(j))] = (fs, mr)
+    wall_hist = {}
+    for k in range(len(d['w_member'])):
+        wall_hist.setdefault(int(d['w_member'][k]), []).append(k)
+    used = set()
+    inv_wall = {v: k for k, v in WALL_ID.items()}
+    for I in O.interactions:
+        if not I.isReal:
             continue
-        dist = np.linalg.norm(cp - d['w_point'][k] - [0, D * round((cp[1] - d['w_point'][k][1]) / D), 0])
-        if dist < bd:
-            best, bd = k, dist
-    if best is not None:
-        used.add(best)
-        matched['walls'] += 1
-    I.phys.shearForce = Vector3(*d['w_fs'][best]) if best is not None else Vector3.Zero
-    I.phys.moment_bending = Vector3(*d['w_mr'][best]) if best is not None else Vector3.Zero
-print('contacts at the start: YADE %s, dembc %s pairs %s walls; histories matched %s'
-      % (n_real, sp['contacts']['pairs'], sp['contacts']['walls'], matched))
+        a, b = I.id1, I.id2
+        if a < N and b < N:
+            n_real['pairs'] += 1
+            fs = mr = None
+            if (a, b) in pair_hist:
+                fs, mr = pair_hist[(a, b)]
+            elif (b, a) in pair_hist:
+                fs, mr = pair_hist[(b, a)]
+                fs, mr = -fs, -mr
+            if fs is not None:
+                matched['pairs'] += 1
+            I.phys.shearForce = Vector3(*fs) if fs is not None else Vector3.Zero
+            I.phys.moment_bending = Vector3(*mr) if mr is not None else Vector3.Zero
+            continue
+        wall, sph = (a, b) if a >= N else (b, a)
+        assert I.id2 == sph, 'box-sphere interactions have the box as id1'
+        name = WALL_OF[wall]
+        n_real[name] += 1
+        best, bd = None, 0.2 * float(rad[sph])   # the nearest dembc contact of this sphere and wall
+        cp = glob(I.geom.contactPoint)
+        for k in wall_hist.get(sph, []) if HISTORY else []:
+            if k in used or inv_wall[int(d['w_wall'][k])] != name:
+                continue
+            dist = np.linalg.norm(cp - d['w_point'][k] - [0, D * round((cp[1] - d['w_point'][k][1]) / D), 0])
+            if dist < bd:
+                best, bd = k, dist
+        if best is not None:
+            used.add(best)
+            matched['walls'] += 1
+        I.phys.shearForce = Vector3(*d['w_fs'][best]) if best is not None else Vector3.Zero
+        I.phys.moment_bending = Vector3(*d['w_mr'][best]) if best is not None else Vector3.Zero
+    print('contacts at the start: YADE %s, dembc %s pairs %s walls; histories matched %s'
+          % (n_real, sp['contacts']['pairs'], sp['contacts']['walls'], matched))
 
 # ---- shearing
 V = SH['velocity']
 VMAX, GAIN, TARGET = SH['servo_vmax'], SH['servo_gain'], SH['target_force']
-O.bodies[TOP].state.vel = Vector3(V, 0, 0)
-for w in (LEFT, RIGHT):
-    O.bodies[w].state.vel = Vector3(V, 0, 0)
-top0 = Vector3(O.bodies[TOP].state.pos)
-lat0 = {w: Vector3(O.bodies[w].state.pos) for w in (LEFT, RIGHT)}
 z_top0 = SH['z_top0']
-X0 = np.array([glob(O.bodies[k].state.pos) for k in range(N)])
+if RESUME:
+    top0 = Vector3(*CK['top0'])
+    lat0 = {LEFT: Vector3(*CK['lat0'][0]), RIGHT: Vector3(*CK['lat0'][1])}
+    X0 = CKA['X0']
+    KW = [CK['kw']]
+    first_step = CK['first_step']
+else:
+    O.bodies[TOP].state.vel = Vector3(V, 0, 0)
+    for w in (LEFT, RIGHT):
+        O.bodies[w].state.vel = Vector3(V, 0, 0)
+    top0 = Vector3(O.bodies[TOP].state.pos)
+    lat0 = {w: Vector3(O.bodies[w].state.pos) for w in (LEFT, RIGHT)}
+    X0 = np.array([glob(O.bodies[k].state.pos) for k in range(N)])
+    KW = [0.0]
+    first_step = {}
+# checkpoints are taken right after a history row, where these sums are empty
 ACC = {'sum': [Vector3.Zero] * 4, 'n': 0}   # top, left, right, bottom (Vector3: numpy is slow here)
-KW = [0.0]
-first_step = {}
 
 
 def z_top():
@@ -302,7 +330,7 @@ def servo():
 
 # rotation theta_y = integral of w_y dt, from orientation increments (world frame)
 STATES = [O.bodies[k].state for k in range(N)]
-THETA = np.zeros((N, 3))
+THETA = CKA['theta'].copy() if RESUME else np.zeros((N, 3))
 
 
 def orientations():
@@ -310,7 +338,7 @@ def orientations():
     return np.array([tuple(st.ori) for st in STATES])
 
 
-ORI = [orientations()]
+ORI = [CKA['ori'].copy() if RESUME else orientations()]
 
 
 def accumulate_rotation():
@@ -402,14 +430,63 @@ def dump(path, k_sample):
 
 servo_runner.dead = False
 rot_runner.dead = False
-STEP0, TIME0 = O.iter, O.time
+STEP0, TIME0 = (CK['step0'], CK['time0']) if RESUME else (O.iter, O.time)
 hist_steps = max(1, int(round(SH['history_du'] / (V * O.dt))))
 lo, hi = SH['residual']
 n_res = SH['residual_snapshots']
 res_every = (hi - lo) / max(n_res - 1, 1)
-samples = 0
-rows = []
-t0, c0 = time.time(), time.process_time()
+samples = CK['samples'] if RESUME else 0
+rows = CK['rows'] if RESUME else []
+# wall and CPU seconds of the earlier legs of a resumed run are carried in the checkpoint
+t0 = time.time() - (CK['wall_s'] if RESUME else 0.0)
+c0 = time.process_time() - (CK['cpu_s'] if RESUME else 0.0)
+t_ckpt = time.time()
+LEGS = CK['legs'] + 1 if RESUME else 1   # how many starts the run has taken so far
+
+
+def write_atomic(path, write):
+    """write(tmp) then rename: a reader never sees a half-written file."""
+    tmp = path + '.tmp'
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def write_history(path):
+    cols = list(rows[0].keys())
+
+    def w(tmp):
+        with open(tmp, 'w') as fh:
+            fh.write(','.join(cols) + '\n')
+            for r in rows:
+                fh.write(','.join(repr(r[c]) for c in cols) + '\n')
+    write_atomic(path, w)
+
+
+def checkpoint():
+    """Save the scene and the Python-side state; yade_checkpoint.json, written last, names them."""
+    tag = '%012d' % O.iter
+    scene, arrays = 'yade_ckpt_%s.yade.gz' % tag, 'yade_ckpt_%s.npz' % tag
+    O.save(os.path.join(OUT, scene))
+    np.savez(os.path.join(OUT, arrays), X0=X0, theta=THETA, ori=ORI[0])
+    meta_path = os.path.join(OUT, CKPT_META)
+    old = json.load(open(meta_path)) if os.path.isfile(meta_path) else None
+    meta = {'scene': scene, 'arrays': arrays, 'iter': O.iter, 'u_x': u_x(), 'bottom': BOTTOM,
+            'top': TOP, 'left': LEFT, 'right': RIGHT, 'contacts_start': n_real,
+            'histories_matched': matched, 'top0': list(top0), 'lat0': [list(lat0[LEFT]), list(lat0[RIGHT])],
+            'kw': KW[0], 'first_step': first_step, 'step0': STEP0, 'time0': TIME0,
+            'samples': samples, 'rows': rows, 'legs': LEGS, 'wall_s': time.time() - t0, 'cpu_s': time.process_time() - c0}
+
+    def w(tmp):
+        with open(tmp, 'w') as fh:
+            json.dump(meta, fh)
+    write_atomic(meta_path, w)
+    write_history(os.path.join(OUT, 'yade_history.csv'))   # the rows so far, to look at
+    if old and old['scene'] != scene:
+        for f in (old['scene'], old['arrays']):
+            if os.path.isfile(os.path.join(OUT, f)):
+                os.remove(os.path.join(OUT, f))
+
+
 if TIMING:
     O.timingEnabled = True
 while True:
@@ -428,6 +505,9 @@ while True:
     if lo - U_TOL <= u and u >= lo + samples * res_every - U_TOL and samples < n_res:
         dump(os.path.join(OUT, 'yade_state_%02d.npz' % samples), samples)
         samples += 1
+    if CKPT_EVERY_S > 0 and time.time() - t_ckpt >= CKPT_EVERY_S:
+        checkpoint()
+        t_ckpt = time.time()
     if len(rows) % 10 == 0:
         r = rows[-1]
         print('u_x %.4f mm  phi_w %.2f  eps_v %.3f %%  %.0f steps/s' % (
@@ -438,20 +518,24 @@ if TIMING:   # seconds per engine (yade.timing), to split the cost into C++ and 
     engine_s = {(e.label or type(e).__name__ + ('.' + e.command if isinstance(e, PyRunner) else '')):
                 e.execTime * 1e-9 for e in O.engines}
 dump(os.path.join(OUT, 'yade_final.npz'), -1)
-cols = list(rows[0].keys())
-with open(os.path.join(OUT, 'yade_history.csv'), 'w') as fh:
-    fh.write(','.join(cols) + '\n')
-    for r in rows:
-        fh.write(','.join(repr(r[c]) for c in cols) + '\n')
+write_history(os.path.join(OUT, 'yade_history.csv'))
 info = {'dir': os.path.abspath(DIR), 'u_max': UMAX, 'steps': O.iter - STEP0, 'wall_s': wall,
         'cpu_s': cpu, 'steps_per_s': (O.iter - STEP0) / wall, 'steps_per_cpu_s': (O.iter - STEP0) / cpu,
         'engine_s': engine_s, 'spheres': N, 'threads': O.numThreads,
         'history': HISTORY, 'kw_every': KW_EVERY, 'rot_every': ROT_EVERY,
         'box_half_thickness': TH, 'bottom_boxes': len(BOTTOM), 'residual_samples': samples,
         'contacts_start': n_real, 'contacts_start_dembc': sp['contacts'], 'histories_matched': matched,
-        'first_step_wall_force': first_step, 'dembc_last_prep_wall_force': sp['wall_force']}
+        'legs': LEGS, 'first_step_wall_force': first_step, 'dembc_last_prep_wall_force': sp['wall_force']}
 with open(os.path.join(OUT, 'yade_run.json'), 'w') as fh:
     json.dump(info, fh, indent=1)
+# the run is complete: its checkpoint would only make a rerun resume near the end
+meta_path = os.path.join(OUT, CKPT_META)
+if os.path.isfile(meta_path):
+    ck = json.load(open(meta_path))
+    os.remove(meta_path)
+    for f in (ck['scene'], ck['arrays']):
+        if os.path.isfile(os.path.join(OUT, f)):
+            os.remove(os.path.join(OUT, f))
 print('YADE: %d steps in %.1f s, %.1f s CPU (%.0f steps/s, %.0f per CPU s, %d spheres, %d thread(s)), '
       '%d rows, %d residual samples' % (info['steps'], wall, cpu, info['steps_per_s'],
                                         info['steps_per_cpu_s'], N, O.numThreads, len(rows), samples))

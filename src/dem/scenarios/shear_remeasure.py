@@ -21,13 +21,31 @@ from .shear_output import finish
 from .shear_prep import Specimen
 from .shear_run import RESIDUAL_STATE, ShearRun
 
-__all__ = ["remeasure", "residual_state_files"]
+__all__ = ["remeasure", "residual_state_files", "run_at_state"]
 
 
 def residual_state_files(folder) -> list[str]:
     """The residual states of a run folder, in sample order."""
     pattern = os.path.join(os.fspath(folder), RESIDUAL_STATE.replace("{:02d}", "[0-9][0-9]"))
     return sorted(glob.glob(pattern))
+
+
+def run_at_state(folder, path, threads: int | None = None) -> ShearRun:
+    """The ShearRun of run ``folder`` placed at the saved state ``path`` (a residual_KK.npz),
+    as it stood when the state was written: its measures (``interface_sample``, ``u_x``,
+    ``x_mid``) read that state.  ``threads``: numba threads (default: the run's)."""
+    folder = os.fspath(folder)
+    cfg = ShearBoxConfig.from_dict(read_json(os.path.join(folder, "config.json"))["config"])
+    meta = read_json(os.path.join(folder, "specimen.json"))
+    walls = {k: int(v) for k, v in meta["walls"].items()}
+    disp0 = read_state(os.path.join(folder, "specimen.npz"))["WS.disp"]
+    info = dict(meta["info"])
+    # what ShearRun.start() records at the start of shearing
+    info["x_wall0"] = {k: float(disp0[w, 0]) for k, w in walls.items()}
+    s = System.load(path, threads=threads or cfg.threads or None)
+    run = ShearRun(Specimen(s, cfg, walls, float(meta["grain_volume"]), info))
+    run.X0 = System.load_extra(path)["X0"]
+    return run
 
 
 def remeasure(folder, log=print) -> dict:
@@ -43,20 +61,10 @@ def remeasure(folder, log=print) -> dict:
         raise ValueError(f"{folder}: no residual_KK.npz states (the run was made with "
                          "save_residual_states = false or before 2026-12-18); rerun it to re-measure")
     t0 = time.time()
-    cfg = ShearBoxConfig.from_dict(read_json(os.path.join(folder, "config.json"))["config"])
-    meta = read_json(os.path.join(folder, "specimen.json"))
     old = read_json(os.path.join(folder, "stats.json"))
-    walls = {k: int(v) for k, v in meta["walls"].items()}
-    disp0 = read_state(os.path.join(folder, "specimen.npz"))["WS.disp"]
-    info = dict(meta["info"])
-    # what ShearRun.start() records at the start of shearing
-    info["x_wall0"] = {k: float(disp0[w, 0]) for k, w in walls.items()}
     samples, run = [], None
     for path in files:
-        s = System.load(path, threads=cfg.threads or None)
-        sp = Specimen(s, cfg, walls, float(meta["grain_volume"]), info)
-        run = ShearRun(sp)
-        run.X0 = System.load_extra(path)["X0"]
+        run = run_at_state(folder, path)
         smp = run.interface_sample()
         samples.append({**smp, "u_x": run.u_x(), "sigma": smp["sigma"].tolist()})
     run.state.update({"residual_samples": samples,
