@@ -9,6 +9,9 @@
 # (undamped), 0.08 YADE's (Cundall damping).
 # OLD=/path/to/another/checkout adds a dembc line of that code after each of this one's (an
 # A/B of two versions in the same sitting; the other checkout needs no install).
+# GAP=S idles S seconds before every timed run, LAMMPS' and dembc's alike (default 0): on the
+# 2-vCPU guests of 2026-12-24 a multi-threaded run is slower for seconds to tens of seconds
+# after the vCPUs were busy (docs/engine.md, "Tenth session").
 # Needs LAMMPS (apt-get install lammps) for its lines; the dembc lines run without it.
 # Report ratios of neighbouring lines only: the machine is shared and absolute figures drift.
 set -euo pipefail
@@ -19,6 +22,7 @@ REPS10=${REPS10:-3}
 REPS100=${REPS100:-2}
 THREADS=${THREADS:-"1 2"}
 DAMPINGS=${DAMPINGS:-"0 0.08"}
+GAP=${GAP:-0}
 export WORK=${WORK:-/tmp/dem_speed_bench}
 have_lmp=0; command -v lmp >/dev/null && have_lmp=1
 echo "# $(date -u +%FT%TZ) $(git -C "$ROOT" rev-parse --short HEAD) $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2)"
@@ -28,12 +32,15 @@ for t in $THREADS; do
     [ "$n" = 100000 ] && reps=$REPS100 && steps=400
     for ((k = 0; k < reps; k++)); do
       if [ $have_lmp = 1 ]; then
+        sleep "$GAP"
         echo "lammps $n $t $(cd "$ANCHORS" && ./run_bench.sh lammps "$n" "$t" 2>&1 | tail -1 | awk '{print $6}')"
       fi
       for dmp in $DAMPINGS; do
+        sleep "$GAP"
         echo "dembc  $n $t $("$PY" "$ROOT/benchmarks/dem_throughput.py" --packing "$ANCHORS/packing_$n.txt" \
               --steps $steps --threads "$t" --damping "$dmp" 2>&1 | tail -1 | cut -d= -f2) damping=$dmp"
         if [ -n "${OLD:-}" ]; then
+          sleep "$GAP"
           echo "old    $n $t $(PYTHONPATH="$OLD/src" "$PY" "$ROOT/benchmarks/dem_throughput.py" \
                 --packing "$ANCHORS/packing_$n.txt" --steps $steps --threads "$t" --damping "$dmp" \
                 2>&1 | tail -1 | cut -d= -f2) damping=$dmp $(git -C "$OLD" rev-parse --short HEAD)"
