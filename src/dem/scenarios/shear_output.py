@@ -239,7 +239,8 @@ def _results(run: "ShearRun", h: dict, p: dict) -> dict:
     dh = dh - run.sp.info["z_top0"] if dh is not None else None
     samples = run.state["residual_samples"]
     means = _interface_means(samples, cfg.d50)
-    ecc = [x["top_e_over_L"] for x in samples if "top_e_over_L" in x]
+    # NaN where a sample had no top-plate contact (measure.plate_load_eccentricity)
+    ecc = [x["top_e_over_L"] for x in samples if "top_e_over_L" in x and math.isfinite(x["top_e_over_L"])]
     Tb, Nb = res_mean("T_bottom"), res_mean("N_bottom")
     return {
         "phi_peak_deg": _finite(pr.peak), "u_peak": _finite(pr.u_peak),
@@ -261,7 +262,7 @@ def _results(run: "ShearRun", h: dict, p: dict) -> dict:
         "phi_bottom_peak_deg": _finite(bottom.peak) if bottom is not None else None,
         "N_bottom_over_N_top_res": res_ratio("N_bottom", "N") if cfg.mode == "box" else None,
         "sigma_zz_mid_over_sigma_n": mid_sigma_zz_ratio(p["z"], _mean_sigma(samples), cfg),
-        "top_load_eccentricity": (_finite(float(np.nanmean(ecc))) if ecc else None),
+        "top_load_eccentricity": (_finite(float(np.mean(ecc))) if ecc else None),
         "sigma_n_err_res": res_mean("sigma_n_err"),
         "sigma_n_err_max": max_sigma_n_error(u, h["sigma_n_err"]),
         "leaked_grains": int(np.max(h["leaked"])) if len(h["leaked"]) else 0,
