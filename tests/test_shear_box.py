@@ -557,3 +557,35 @@ def test_box_load_columns_refuse_a_periodic_run(tiny_run):
     _, root, _ = tiny_run
     with pytest.raises(ValueError, match="box-mode"):
         load_script("benchmarks", "box_load_x").load_columns(str(root / "a"))
+
+
+def test_specimen_from_reshears_the_same_specimen_and_refuses_other_settings(tiny_run, tmp_path, capsys):
+    """dembc shear --specimen-from RUN: on RUN's thread count the rerun is RUN to the bit
+    (history.csv byte for byte: nothing but the specimen is taken over); on two threads its
+    first history row agrees to round-off; other settings are refused (exit 2, nothing
+    written); the new folder holds the specimen it sheared."""
+    from bridge.cli import main
+
+    cfg, root, _ = tiny_run
+    src = root / "a"
+    base = ["shear", "--rn", "1", "--model", "spheres", "--preset", "tiny", "--quiet",
+            "--specimen-from", str(src)]
+    bad = tmp_path / "bad"
+    assert main([*base, "--threads", "1", "--set", "u_max=8e-4", "-o", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "u_max differ" in err[0] and not bad.exists()
+    assert main([*base[:-2], "--threads", "1", "--specimen-from", str(tmp_path / "none"),
+                 "-o", str(bad)]) == 2
+    assert "no specimen.npz" in capsys.readouterr().err and not bad.exists()
+
+    same = tmp_path / "same"
+    assert main([*base, "--threads", "1", "-o", str(same)]) == 0
+    assert (same / "history.csv").read_bytes() == (src / "history.csv").read_bytes()
+    assert (same / "specimen.npz").read_bytes() == (src / "specimen.npz").read_bytes()
+    two = tmp_path / "two"
+    assert main([*base, "--threads", "2", "-o", str(two)]) == 0
+    from dem.io import read_history
+
+    h1, h2 = read_history(src / "history.csv"), read_history(two / "history.csv")
+    # one history row of a stiff tiny box: round-off grows from 1e-16 by a few orders
+    assert h2["phi_w_deg"][0] == pytest.approx(h1["phi_w_deg"][0], rel=1e-6)

@@ -3,6 +3,8 @@
     dembc shear --rn 0.5 --model clumps --preset quick -o runs/rn0.5
     dembc shear --rn 1 --preset paper --set inertial_number=2.5e-4 -o runs/rate_check
     dembc shear ... -o runs/rn0.5 --resume          # continue an interrupted run
+    dembc shear ... --threads 2 --specimen-from runs/rn0.5 -o runs/rn0.5_2t
+                                                    # the same specimen again (round-off only)
 
 The folder gets config.json, specimen.npz, history.csv, particles.pvd (+ VTU files for
 ParaView), profiles.csv and, at the end, stats.json (read by ``dembc fit``).
@@ -22,6 +24,10 @@ def add_arguments(p):
     p.add_argument("-o", "--output", required=True, help="run folder")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in the folder")
     p.add_argument("--threads", type=int, default=0, help="numba threads (default: all cores)")
+    p.add_argument("--specimen-from", metavar="RUN",
+                   help="shear the specimen of run folder RUN instead of preparing one; the "
+                        "settings must be RUN's but for --threads (a rerun that differs by "
+                        "round-off: the case's chaotic spread)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -39,8 +45,13 @@ def run(args) -> int:
     from dem.scenarios.shear_box import make_config, run_shear
 
     cfg = make_config(args.preset, args.rn, args.model, ov)
+    if args.specimen_from:
+        from dem.scenarios.shear_run import specimen_source_check
+
+        specimen_source_check(cfg, args.specimen_from)
     stats = run_shear(cfg, args.output, resume=args.resume, progress=not args.quiet,
-                      log=(lambda *a: None) if args.quiet else print)
+                      log=(lambda *a: None) if args.quiet else print,
+                      specimen_folder=args.specimen_from)
     print(summary_line(stats, args.output))
     return 0
 

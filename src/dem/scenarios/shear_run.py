@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from dembc_common.files import atomic_write_json, read_json
+from dembc_common.files import atomic_write_bytes, atomic_write_json, read_json
 
 from .. import measure, wall_measures
 from ..io import History, resolved_config, write_pvd
@@ -481,6 +481,28 @@ class _Session:
         return stats
 
 
+#: configuration fields that may differ when a run shears another run's specimen again
+#: (:func:`specimen_source_check`): the thread count changes round-off only
+RESHEAR_MAY_DIFFER = ("threads",)
+
+
+def specimen_source_check(cfg: ShearBoxConfig, source) -> None:
+    """Raise ValueError (one line) unless ``source`` is a run folder with a specimen made
+    with ``cfg`` (all fields but :data:`RESHEAR_MAY_DIFFER` equal): shearing that specimen
+    again with ``cfg`` repeats the run but for round-off."""
+    source = os.fspath(source)
+    for name in ("specimen.npz", "specimen.json"):
+        if not os.path.exists(os.path.join(source, name)):
+            raise ValueError(f"{source}: no {name}; --specimen-from needs a shear run folder "
+                             "whose specimen was prepared (specimen.npz/.json)")
+    diff = [k for k in config_changes(read_json(os.path.join(source, "specimen.json"))["config"], cfg)
+            if k not in RESHEAR_MAY_DIFFER]
+    if diff:
+        raise ValueError(f"{source}: its specimen was made with other settings ({', '.join(diff)} "
+                         f"differ); --specimen-from reshears an identical case, only "
+                         f"{', '.join(RESHEAR_MAY_DIFFER)} may differ")
+
+
 def run_shear(cfg: ShearBoxConfig, folder, resume: bool = False, log=print, progress: bool = True,
               specimen_folder=None) -> dict:
     """Prepare (or load) the specimen, shear it and write the run folder; returns stats.
@@ -497,6 +519,11 @@ def run_shear(cfg: ShearBoxConfig, folder, resume: bool = False, log=print, prog
         log(f"{folder}: finished already (stats.json present)")
         return read_json(stats_path)
     _open_folder(folder, cfg, resume)
+    if specimen_folder is not None and not os.path.exists(os.path.join(folder, "specimen.npz")):
+        # the folder gets the specimen it shears (remeasure and the export read it there)
+        for name in ("specimen.npz", "specimen.json"):
+            with open(os.path.join(specimen_folder, name), "rb") as fh:
+                atomic_write_bytes(os.path.join(folder, name), fh.read())
     t_start = time.time()
     session = _Session(cfg, folder, log, progress)
     session.open(resume, specimen_folder)
