@@ -1,6 +1,6 @@
 """dembc against YADE on the same box-mode shear specimen (issue 17, item 6).
 
-    python benchmarks/yade_shear/compare.py RUN YADE [--rows N]
+    python benchmarks/yade_shear/compare.py RUN YADE [--rows N] [--rerun RUN2]
 
 RUN is the dembc shear run folder (stats.json, history.csv, config.json) whose specimen
 export_specimen.py exported; YADE the folder yshear.py wrote (yade_history.csv,
@@ -30,7 +30,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from dembc_common.files import read_json
+from dembc_common.files import read_json, sha256
 from dem import measure
 from dem.contacts import ContactSet
 from dem.io import read_history
@@ -124,10 +124,13 @@ def _fmt(v, scale: float) -> str:
     return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v * scale:.4g}"
 
 
-def table(dem: dict, yade: dict) -> tuple[list[str], int]:
-    """Markdown lines and the exit status (0, 1 or 3)."""
-    lines = ["| measure | dembc | YADE | YADE - dembc | tolerance | within |",
-             "|---|---|---|---|---|---|"]
+def table(dem: dict, yade: dict, rerun: dict | None = None) -> tuple[list[str], int]:
+    """Markdown lines and the exit status (0, 1 or 3; from ``dem`` against ``yade``).
+    ``rerun``: a dembc rerun of the same specimen (``dembc shear --specimen-from``), shown
+    in two more columns, its value and its difference from ``dem`` (the case's own spread)."""
+    extra = " dembc rerun | rerun - dembc |" if rerun is not None else ""
+    lines = ["| measure | dembc | YADE | YADE - dembc | tolerance | within |" + extra,
+             "|---|---|---|---|---|---|" + ("---|---|" if rerun is not None else "")]
     outside = missing = False
     for key, label, tol, scale in MEASURES:
         a, b = dem.get(key), yade.get(key)
@@ -135,7 +138,7 @@ def table(dem: dict, yade: dict) -> tuple[list[str], int]:
             za, zb = dem.get("zone_state"), yade.get("zone_state")
             if za == zb == "sliding":      # both slide on the wall as a block: no zone in either
                 lines.append(f"| t_s [d50] | sliding | sliding | – | +-{tol:g} | yes (both "
-                             f"slide, B >= 0.95) |")
+                             f"slide, B >= 0.95) |" + (" – | – |" if rerun is not None else ""))
                 continue
             key, label = "t_s_min_d50", "t_s lower bound [d50]"   # detached or unbounded
             a, b = dem.get(key), yade.get(key)
@@ -151,8 +154,13 @@ def table(dem: dict, yade: dict) -> tuple[list[str], int]:
                 ok = "yes"
             else:
                 ok, outside = "**no**", True
+        more = ""
+        if rerun is not None:
+            c = rerun.get(key)
+            both = all(v is not None and math.isfinite(float(v)) for v in (a, c))
+            more = f" {_fmt(c, scale)} | {_fmt(float(c) - float(a) if both else None, scale)} |"
         lines.append(f"| {label} | {_fmt(a, scale)} | {_fmt(b, scale)} | {_fmt(diff, scale)} | "
-                     f"{'' if tol is None else f'+-{tol:g}'} | {ok} |")
+                     f"{'' if tol is None else f'+-{tol:g}'} | {ok} |" + more)
     return lines, 1 if outside else 3 if missing else 0
 
 
@@ -175,6 +183,9 @@ def main(argv=None) -> int:
     ap.add_argument("run", help="dembc shear run folder (stats.json, history.csv)")
     ap.add_argument("yade", help="folder written by yshear.py")
     ap.add_argument("--rows", type=int, default=0, help="also print the first N history rows")
+    ap.add_argument("--rerun", metavar="RUN2",
+                    help="a dembc rerun of RUN's specimen (dembc shear --specimen-from RUN, e.g. on "
+                         "another thread count): its figures and their difference from RUN's")
     a = ap.parse_args(argv)
     for path in (os.path.join(a.run, "stats.json"), os.path.join(a.run, "config.json"),
                  os.path.join(a.run, "history.csv"), os.path.join(a.yade, "yade_history.csv"),
@@ -183,6 +194,17 @@ def main(argv=None) -> int:
             print(f"compare: {path} is missing (RUN: a finished dembc shear run; YADE: a "
                   "finished yshear.py run)", file=sys.stderr)
             return 2
+    rerun = None
+    if a.rerun:
+        spec2 = os.path.join(a.rerun, "specimen.npz")
+        if not os.path.isfile(os.path.join(a.rerun, "stats.json")) or not os.path.isfile(spec2):
+            print(f"compare: {a.rerun} is not a finished dembc run with its specimen.npz", file=sys.stderr)
+            return 2
+        if sha256(spec2) != sha256(os.path.join(a.run, "specimen.npz")):
+            print(f"compare: {a.rerun} sheared another specimen than {a.run} (specimen.npz differs); "
+                  "make it with dembc shear --specimen-from RUN", file=sys.stderr)
+            return 2
+        rerun = read_json(os.path.join(a.rerun, "stats.json"))["results"]
     if a.rows < 0:
         print(f"compare: --rows {a.rows} must be >= 0", file=sys.stderr)
         return 2
@@ -205,7 +227,9 @@ def main(argv=None) -> int:
         dem, yade = short_run_peaks(cfg, hd, hy, info["u_max"])
         note = (f"\nYADE stopped at u_x = {info['u_max'] * 1e3:g} mm: phi_peak of both histories "
                 "up to there; the residual measures need the full run (exit status 3).")
-    lines, status = table(dem, yade)
+    if rerun is not None and note:
+        rerun = None   # a short YADE run compares the histories' peaks only
+    lines, status = table(dem, yade, rerun)
     stats = json.load(open(os.path.join(a.run, "stats.json")))["run"]
     print(f"## dembc vs YADE: {cfg.model}, R_n = {cfg.Rn}, {inp['n_grains']} grains, "
           f"{cfg.length * 1e3:g} x {cfg.width * 1e3:g} mm, u_max {cfg.u_max * 1e3:g} mm "
