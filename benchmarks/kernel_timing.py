@@ -83,7 +83,7 @@ def _integrate_call(s):
         integrate_spheres(B.x, B.v, B.q, B.w, B.m, BUF.inv_m, BUF.inv_I, B.flag, B.theta, B.u,
                           B.F, B.T, M.x0, BUF.f, BUF.t, BUF.c_lo, BUF.c_hi, S.gravity, S.dt,
                           S.damping, S.period,
-                          BUF.disp2, BUF.bad, S.vmax, S.sphere_q)
+                          BUF.disp2, BUF.bad, S.vmax, S.sphere_q, True)
         return time.perf_counter() - t0
     return call
 
@@ -113,7 +113,7 @@ def _integrate_bodies_call(s):
                          B.first, B.theta, B.u, B.F, B.T, M.x, M.lever, M.pb, M.x0, M.v, M.w,
                          BUF.f, BUF.t, BUF.c_lo, BUF.c_hi, S.gravity, S.dt, S.damping,
                          S.mass_scale, S.period, BUF.disp2, BUF.bad, S.vmax, S.sphere_q,
-                         BUF.scratch, BUF.slots)
+                         BUF.scratch, BUF.slots, True)
         return time.perf_counter() - t0
     return call
 

@@ -427,6 +427,27 @@ def test_same_seed_and_threads_identical(threads):
         assert np.array_equal(getattr(a.B, name), getattr(b.B, name))
 
 
+def test_body_loads_after_a_run_are_its_last_step_s(monkeypatch, tmp_path):
+    """B.F/B.T are stored in the last step of each compiled loop only (the one step whose
+    loads anyone reads): after run(n) they equal those of a copy advanced one step per call
+    (which stores them every step), to the bit, through neighbour-list rebuilds (a falling,
+    bouncing packing) and on two threads."""
+    from dem import engine
+
+    monkeypatch.setattr(engine, "RUN_CHUNK", 37)   # several compiled loops per run
+    a = _random_run(2)
+    a.save(tmp_path / "a.npz")
+    b = System.load(tmp_path / "a.npz", threads=2)
+    n0 = a.n_rebuilds
+    a.run(300)
+    for _ in range(300):
+        b.run(1)
+    assert a.n_rebuilds > n0            # the lists were rebuilt inside the run
+    assert np.any(a.B.F != 0.0)
+    for name in ("F", "T", "x", "v", "w"):
+        assert np.array_equal(getattr(a.B, name), getattr(b.B, name)), name
+
+
 def _chunk_ranges_by_definition(s):
     """Per member, the lowest and highest chunk that adds to its force buffers: the pair
     chunk of its own (non-empty) row and of every row listing it, the wall chunk of its row."""

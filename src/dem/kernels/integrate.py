@@ -234,12 +234,14 @@ def inverse_inertia(bm, bI, mass_scale, inv_m, inv_I):
 @njit(**JIT_PAR)
 def integrate_spheres(bx, bv, bq, bw, bm, inv_m, inv_I, bflag, btheta, bu, bF, bT, mx0,
                       f_buf, t_buf, c_lo, c_hi, gravity, dt, damping, period, bdisp2, bbad, vmax,
-                      sphere_q):
+                      sphere_q, store_loads):
     """:func:`integrate_bodies` for spheres only (the member arrays are the body arrays):
-    sum the chunk loads (and zero the buffers), integrate, write bF/bT, bdisp2 and bbad."""
+    sum the chunk loads (and zero the buffers), integrate, write bF/bT (only if
+    ``store_loads``), bdisp2 and bbad."""
     for b in prange(bx.shape[0]):
         Fx, Fy, Fz, Tx, Ty, Tz = _take_load(f_buf, t_buf, b, c_lo, c_hi)
-        _store_load(bF, bT, b, Fx, Fy, Fz, Tx, Ty, Tz)
+        if store_loads:
+            _store_load(bF, bT, b, Fx, Fy, Fz, Tx, Ty, Tz)
         kinematic = (bflag[b] & 2) != 0
         _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, bm[b], inv_m[b], kinematic, gravity, dt,
                    damping, period, vmax)
@@ -402,14 +404,15 @@ def _flush_clumps(nbat, s, slot, dt, isc, bx, bv, bq, bw, bL, bflag, btheta, bfi
 def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, inv_m, inv_I, bflag, bfirst, btheta, bu, bF,
                      bT, mx, mlev, mpb, mx0, mv, mw,
                      f_buf, t_buf, c_lo, c_hi, gravity, dt, damping, mass_scale, period,
-                     bdisp2, bbad, vmax, sphere_q, scratch, slots):
+                     bdisp2, bbad, vmax, sphere_q, scratch, slots, store_loads):
     """Sum member loads (and zero the buffers), integrate bodies, place members.
 
     Members get their position x = X + lever, velocity V + W x lever and spin W (a system of
     spheres only, whose member arrays *are* the body arrays, takes :func:`integrate_spheres`).
 
     Accumulates the unwrapped displacement bu and rotation btheta (integrals of v and w).
-    Writes bF/bT (total load of this step, torque about the body centre), bdisp2[b]
+    Writes bF/bT (total load of this step, torque about the body centre; only if
+    ``store_loads``: the step loop stores them in its last step, all that is read), bdisp2[b]
     (largest squared member displacement since the last list build) and bbad[b]
     (1 if the body's velocity became non-finite or exceeded vmax).  ``sphere_q``: integrate
     the orientation of spherical bodies too (clumps' always are).
@@ -443,7 +446,8 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, inv_m, inv_I, bflag, bfirst, bt
                 Tx += tx + ux
                 Ty += ty + uy
                 Tz += tz + uz
-            _store_load(bF, bT, b, Fx, Fy, Fz, Tx, Ty, Tz)
+            if store_loads:
+                _store_load(bF, bT, b, Fx, Fy, Fz, Tx, Ty, Tz)
             flag = bflag[b]
             kinematic = (flag & 2) != 0
             _translate(bx, bv, bu, bbad, b, Fx, Fy, Fz, bm[b], inv_m[b], kinematic,

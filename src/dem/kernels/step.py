@@ -113,17 +113,20 @@ def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock, timers):
             c1 = cycles()
             timers[2] += c1 - c0
             c0 = c1
+        # B.F/B.T (the bodies' loads) are read after the loop only: stored in its last step
+        # (a REBUILD or BAD exit earlier leaves them to the next call's last step)
+        last = n == nsteps - 1
         if S.alias:
             integrate_spheres(B.x, B.v, B.q, B.w, B.m, BUF.inv_m, BUF.inv_I, B.flag, B.theta, B.u,
                               B.F, B.T, M.x0, BUF.f, BUF.t, BUF.c_lo, BUF.c_hi, S.gravity, dt,
                               S.damping, S.period,
-                              BUF.disp2, BUF.bad, S.vmax, S.sphere_q)
+                              BUF.disp2, BUF.bad, S.vmax, S.sphere_q, last)
         else:
             integrate_bodies(B.x, B.v, B.q, B.w, B.L, B.m, B.I, BUF.inv_m, BUF.inv_I, B.flag,
                              B.first, B.theta, B.u, B.F, B.T, M.x, M.lever, M.pb, M.x0, M.v, M.w,
                              BUF.f, BUF.t, BUF.c_lo, BUF.c_hi, S.gravity, dt, S.damping,
                              S.mass_scale, S.period,
-                             BUF.disp2, BUF.bad, S.vmax, S.sphere_q, BUF.scratch, BUF.slots)
+                             BUF.disp2, BUF.bad, S.vmax, S.sphere_q, BUF.scratch, BUF.slots, last)
         if timed:
             c1 = cycles()
             timers[3] += c1 - c0
