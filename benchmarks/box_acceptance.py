@@ -24,7 +24,10 @@ model, our values beside the paper's, then the issue's checks:
   weighted by the seeds' s.e.) within [0.3, 0.6] (clumps) / [0.3, 0.65] (spheres), and A > 0
   at every R_n (``A_raw`` where the slip is below the resolvable 0.1 d50);
 * C (the default reading): decreasing with R_n below 0.75, and within a factor 2 of the
-  paper's C at R_n = 0.1 and 0.01;
+  paper's C at R_n = 0.1 and 0.01; then the same two conditions for every reading of the
+  paper's sentence on m' (``C_readings``, docs/measurements.md): a table of each reading's
+  mean +- s.e. per R_n and the check "some reading reproduces the paper's C(R_n)", which
+  names the readings that do (none: the documented demonstration the issue allows);
 * at least 3 seeds per case, and every R_n of Table 2 run.
 
 The table also shows where the top plate's load sits (``top_load_eccentricity``, e/L; beyond
@@ -82,6 +85,68 @@ def friction_keys(runs) -> tuple[str, str, str]:
                 f"bottom-wall friction (box {L:g} mm < the paper's 100 mm: atan(T/N_top) "
                 f"carries N_bottom/N_top)")
     return "phi_peak_deg", "phi_res_deg", "phi_w = atan(T/N_top) (the paper's definition)"
+
+
+def c_reproduces(C: dict, model: str) -> tuple[bool, str]:
+    """(Whether the C values ``{R_n: C}`` reproduce the paper's C(R_n), the reasons they do
+    not): decreasing with R_n below 0.75 and within C_FACTOR of the paper's C at R_n = 0.1
+    and 0.01."""
+    from bridge import reference as ref
+
+    below = sorted(rn for rn in C if rn < 0.75)
+    vals = [C[rn] for rn in below]
+    if len(below) < 2 or any(v is None for v in vals):
+        return False, "not measured at two R_n below 0.75"
+    why = [] if all(b < a for a, b in zip(vals, vals[1:])) else ["not decreasing"]
+    for rn in (0.1, 0.01):
+        cp = ref.value("C", rn, model)
+        if cp is None:
+            continue
+        if rn not in C:
+            why.append(f"not run at R_n {rn:g}")
+        elif not (C[rn] > 0 and cp / C_FACTOR <= C[rn] <= cp * C_FACTOR):
+            why.append(f"{C[rn]:.3g} at R_n {rn:g}")
+    return not why, "; ".join(why) or "reproduces"
+
+
+def c_readings(model: str, runs) -> tuple[str, tuple[str, bool, str] | None]:
+    """Every reading of C (``C_readings`` in stats.json) per R_n, mean +- s.e. over the
+    seeds, as a table, and the check "some reading reproduces the paper's C(R_n)"."""
+    from bridge import reference as ref
+    from bridge.replicates import summarize
+
+    per: dict = {}
+    for s in runs:
+        if s.model != model:
+            continue
+        for name, v in (s.results.extra.get("C_readings") or {}).items():
+            per.setdefault(name, {}).setdefault(s.Rn, []).append(v)
+    if not per:
+        return "", None
+    rns = sorted({rn for d in per.values() for rn in d}, reverse=True)
+    rows = ["| reading | " + " | ".join(f"R_n {rn:g}" for rn in rns) + " | verdict |",
+            "|---" * (len(rns) + 2) + "|",
+            "| paper | " + " | ".join(_f(ref.value("C", rn, model) if rn in ref.RN else None,
+                                         "{:g}") for rn in rns) + " | |"]
+    good, why_not = [], {}
+    for name in sorted(per):
+        means, cells = {}, []
+        for rn in rns:
+            sm = summarize(per[name].get(rn, []))
+            means[rn] = sm.mean
+            cells.append("–" if sm.mean is None else f"{sm.mean:.3g}"
+                         + ("" if sm.se is None else f" ± {sm.se:.2g}"))
+        ok, why = c_reproduces(means, model)
+        if ok:
+            good.append(name)
+        else:
+            why_not[name] = why
+        rows.append(f"| {name} | " + " | ".join(cells) + f" | {why} |")
+    detail = (", ".join(good) if good else
+              f"none of {len(per)} ({sum(w.startswith('not decreasing') for w in why_not.values())} "
+              f"not decreasing below R_n 0.75)")
+    return "\n".join(rows), ("C: some reading of the paper's m' reproduces its C(R_n)",
+                              bool(good), detail)
 
 
 def checks(model: str, agg, runs, ctx: "Context") -> list[tuple[str, bool, str]]:
@@ -148,6 +213,9 @@ def checks(model: str, agg, runs, ctx: "Context") -> list[tuple[str, bool, str]]
             ok = c is not None and c > 0 and cp / C_FACTOR <= c <= cp * C_FACTOR
             out.append((f"R_n {rn:g}: C within ×{C_FACTOR:g} of the paper's {cp:g}", ok,
                         _f(c, "{:.3g}")))
+    readings = c_readings(model, mruns)[1]
+    if readings is not None:
+        out.append(readings)
     return out
 
 
@@ -226,7 +294,12 @@ def main(argv=None) -> int:
 
     ctx = Context.of(runs)
     models = sorted({s.model for s in runs})
-    return report(a.sweep, [(m, table(m, agg, ctx), checks(m, agg, runs, ctx)) for m in models],
+    def text(m):
+        c = c_readings(m, runs)[0]
+        return table(m, agg, ctx) + (f"\n\nC, every reading (mean ± s.e. over the seeds):\n\n{c}"
+                                     if c else "")
+
+    return report(a.sweep, [(m, text(m), checks(m, agg, runs, ctx)) for m in models],
                   a.json, heading=True)
 
 if __name__ == "__main__":

@@ -100,3 +100,27 @@ def test_bad_input_exit_2(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     rc, cap = run(capsys, tmp_path / "empty")
     assert rc == 2 and "no finished runs" in cap.err
+
+
+def test_every_reading_of_C_is_judged_and_the_ones_that_reproduce_the_paper_are_named(
+        tmp_path, capsys):
+    # sum.total.grain = 0.6/R_n: decreasing, 6 at 0.1 and 60 at 0.01 (paper, spheres: 7
+    # and 40; within x2); abs.force.grain flat at 2: not decreasing, and 2 is outside x2
+    def readings(rn, s, r):
+        r["C_readings"] = {"sum.total.grain": 0.6 / rn, "abs.force.grain": 2.0}
+    out = sweep(tmp_path, readings)
+    rc, cap = run(capsys, out, "--json", str(out / "acc.json"))
+    assert rc == 0, cap.out
+    assert "| abs.force.grain |" in cap.out and "not decreasing; 2 at R_n 0.1; 2 at R_n 0.01 |" in cap.out
+    c = json.loads((out / "acc.json").read_text())["checks"]["spheres"][-1]
+    assert c["check"] == "C: some reading of the paper's m' reproduces its C(R_n)"
+    assert c["pass"] is True and c["measured"] == "sum.total.grain"
+
+
+def test_no_reading_of_C_reproducing_the_paper_fails(tmp_path, capsys):
+    # C rising with R_n: not decreasing, and 2.1 / 2.01 are outside x2 of 7 and 40
+    out = sweep(tmp_path, lambda rn, s, r: r.update(C_readings={"abs.force.grain": 2.0 + rn}))
+    rc, cap = run(capsys, out)
+    assert rc == 1
+    assert ("FAIL  C: some reading of the paper's m' reproduces its C(R_n): none of 1 "
+            "(1 not decreasing below R_n 0.75)") in cap.out
