@@ -178,6 +178,54 @@ def rows_table(hd: dict, hy: dict, n: int) -> list[str]:
     return lines
 
 
+class CompareError(ValueError):
+    """Bad input: the message says which file or folder and why (exit status 2)."""
+
+
+def read_rerun(run: str, rerun: str) -> dict:
+    """The results of ``rerun``, a dembc rerun of ``run``'s specimen (the same specimen.npz)."""
+    spec2 = os.path.join(rerun, "specimen.npz")
+    if not os.path.isfile(os.path.join(rerun, "stats.json")) or not os.path.isfile(spec2):
+        raise CompareError(f"{rerun} is not a finished dembc run with its specimen.npz")
+    if sha256(spec2) != sha256(os.path.join(run, "specimen.npz")):
+        raise CompareError(f"{rerun} sheared another specimen than {run} (specimen.npz differs); "
+                           "make it with dembc shear --specimen-from RUN")
+    return read_json(os.path.join(rerun, "stats.json"))["results"]
+
+
+def load_case(run: str, yade: str) -> SimpleNamespace:
+    """One dembc run and the YADE run of its exported specimen, measured alike:
+    ``cfg, dem, yade`` (stats.json "results" of each), ``hd, hy`` (histories), ``info``
+    (yade_run.json), ``inp`` (yade_input.json) and ``note`` (set for a YADE run stopped
+    before u_max: then ``dem``/``yade`` hold only the histories' peaks up to its end)."""
+    for path in (os.path.join(run, "stats.json"), os.path.join(run, "config.json"),
+                 os.path.join(run, "history.csv"), os.path.join(yade, "yade_history.csv"),
+                 os.path.join(yade, "yade_run.json")):
+        if not os.path.isfile(path):
+            raise CompareError(f"{path} is missing (RUN: a finished dembc shear run; YADE: a "
+                               "finished yshear.py run)")
+    cfg = ShearBoxConfig.from_dict(read_json(os.path.join(run, "config.json"))["config"])
+    spec = read_json(os.path.join(run, "specimen.json"))
+    walls = {k: int(v) for k, v in spec["walls"].items()}
+    info = read_json(os.path.join(yade, "yade_run.json"))
+    if os.path.abspath(info["dir"]) != os.path.abspath(yade):
+        inp = read_json(os.path.join(info["dir"], "yade_input.json"))
+    else:
+        inp = read_json(os.path.join(yade, "yade_input.json"))
+    if os.path.abspath(inp["source"]) != os.path.abspath(run):
+        raise CompareError(f"{yade} was exported from {inp['source']}, not {run}")
+    dem = read_json(os.path.join(run, "stats.json"))["results"]
+    yres, hy = yade_results(cfg, yade, walls, inp["shear"]["z_top0"])
+    hd = read_history(os.path.join(run, "history.csv"))
+    note = ""
+    if info["u_max"] < cfg.u_max - U_TOL:   # a short YADE run: both histories up to its end
+        dem, yres = short_run_peaks(cfg, hd, hy, info["u_max"])
+        note = (f"\nYADE stopped at u_x = {info['u_max'] * 1e3:g} mm: phi_peak of both histories "
+                "up to there; the residual measures need the full run (exit status 3).")
+    return SimpleNamespace(cfg=cfg, dem=dem, yade=yres, hd=hd, hy=hy, info=info, inp=inp,
+                           note=note)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("run", help="dembc shear run folder (stats.json, history.csv)")
@@ -187,54 +235,24 @@ def main(argv=None) -> int:
                     help="a dembc rerun of RUN's specimen (dembc shear --specimen-from RUN, e.g. on "
                          "another thread count): its figures and their difference from RUN's")
     a = ap.parse_args(argv)
-    for path in (os.path.join(a.run, "stats.json"), os.path.join(a.run, "config.json"),
-                 os.path.join(a.run, "history.csv"), os.path.join(a.yade, "yade_history.csv"),
-                 os.path.join(a.yade, "yade_run.json")):
-        if not os.path.isfile(path):
-            print(f"compare: {path} is missing (RUN: a finished dembc shear run; YADE: a "
-                  "finished yshear.py run)", file=sys.stderr)
-            return 2
-    rerun = None
-    if a.rerun:
-        spec2 = os.path.join(a.rerun, "specimen.npz")
-        if not os.path.isfile(os.path.join(a.rerun, "stats.json")) or not os.path.isfile(spec2):
-            print(f"compare: {a.rerun} is not a finished dembc run with its specimen.npz", file=sys.stderr)
-            return 2
-        if sha256(spec2) != sha256(os.path.join(a.run, "specimen.npz")):
-            print(f"compare: {a.rerun} sheared another specimen than {a.run} (specimen.npz differs); "
-                  "make it with dembc shear --specimen-from RUN", file=sys.stderr)
-            return 2
-        rerun = read_json(os.path.join(a.rerun, "stats.json"))["results"]
     if a.rows < 0:
         print(f"compare: --rows {a.rows} must be >= 0", file=sys.stderr)
         return 2
-    cfg = ShearBoxConfig.from_dict(read_json(os.path.join(a.run, "config.json"))["config"])
-    spec = read_json(os.path.join(a.run, "specimen.json"))
-    walls = {k: int(v) for k, v in spec["walls"].items()}
-    info = read_json(os.path.join(a.yade, "yade_run.json"))
-    if os.path.abspath(info["dir"]) != os.path.abspath(a.yade):
-        inp = read_json(os.path.join(info["dir"], "yade_input.json"))
-    else:
-        inp = read_json(os.path.join(a.yade, "yade_input.json"))
-    if os.path.abspath(inp["source"]) != os.path.abspath(a.run):
-        print(f"compare: {a.yade} was exported from {inp['source']}, not {a.run}", file=sys.stderr)
+    try:
+        rerun = read_rerun(a.run, a.rerun) if a.rerun else None
+        c = load_case(a.run, a.yade)
+    except CompareError as exc:
+        print(f"compare: {exc}", file=sys.stderr)
         return 2
-    dem = read_json(os.path.join(a.run, "stats.json"))["results"]
-    yade, hy = yade_results(cfg, a.yade, walls, inp["shear"]["z_top0"])
-    hd = read_history(os.path.join(a.run, "history.csv"))
-    note = ""
-    if info["u_max"] < cfg.u_max - U_TOL:   # a short YADE run: both histories up to its end
-        dem, yade = short_run_peaks(cfg, hd, hy, info["u_max"])
-        note = (f"\nYADE stopped at u_x = {info['u_max'] * 1e3:g} mm: phi_peak of both histories "
-                "up to there; the residual measures need the full run (exit status 3).")
-    if rerun is not None and note:
+    cfg, info = c.cfg, c.info
+    if rerun is not None and c.note:
         rerun = None   # a short YADE run compares the histories' peaks only
-    lines, status = table(dem, yade, rerun)
+    lines, status = table(c.dem, c.yade, rerun)
     stats = json.load(open(os.path.join(a.run, "stats.json")))["run"]
-    print(f"## dembc vs YADE: {cfg.model}, R_n = {cfg.Rn}, {inp['n_grains']} grains, "
+    print(f"## dembc vs YADE: {cfg.model}, R_n = {cfg.Rn}, {c.inp['n_grains']} grains, "
           f"{cfg.length * 1e3:g} x {cfg.width * 1e3:g} mm, u_max {cfg.u_max * 1e3:g} mm "
           f"(YADE to {info['u_max'] * 1e3:g} mm)\n")
-    print("\n".join(lines) + note)
+    print("\n".join(lines) + c.note)
     cs, cd = info["contacts_start"], info["contacts_start_dembc"]
     print(f"\nContacts at the start: pairs {cd['pairs']} / {cs['pairs']}, walls (dembc / YADE) "
           + ", ".join(f"{k} {cd['walls'][k]} / {cs[k]}" for k in cd["walls"])
@@ -245,7 +263,7 @@ def main(argv=None) -> int:
           f"{info['threads']} thread(s))")
     if a.rows:
         print()
-        print("\n".join(rows_table(hd, hy, a.rows)))
+        print("\n".join(rows_table(c.hd, c.hy, a.rows)))
     return status
 
 
