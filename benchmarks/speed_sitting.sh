@@ -9,7 +9,7 @@
 # (undamped), 0.08 YADE's (Cundall damping).
 # OLD=/path/to/another/checkout adds a dembc line of that code after each of this one's (an
 # A/B of two versions in the same sitting; the other checkout needs no install).
-# GAP=S idles S seconds before every timed run, LAMMPS' and dembc's alike (default 0): on the
+# GAP=S idles S seconds before every timed run, LAMMPS' and dembc's alike (default 20; GAP=0 for none): on the
 # 2-vCPU guests of 2026-12-24 a multi-threaded run is slower for seconds to tens of seconds
 # after the vCPUs were busy (docs/engine.md, "Tenth session").
 # Needs LAMMPS (apt-get install lammps) for its lines; the dembc lines run without it.
@@ -22,7 +22,7 @@ REPS10=${REPS10:-3}
 REPS100=${REPS100:-2}
 THREADS=${THREADS:-"1 2"}
 DAMPINGS=${DAMPINGS:-"0 0.08"}
-GAP=${GAP:-0}
+GAP=${GAP:-20}
 export WORK=${WORK:-/tmp/dem_speed_bench}
 have_lmp=0; command -v lmp >/dev/null && have_lmp=1
 echo "# $(date -u +%FT%TZ) $(git -C "$ROOT" rev-parse --short HEAD) $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2)"
