@@ -54,3 +54,11 @@ def test_a_dembc_state_in_yade_dump_format_measures_as_dembc_measures_it(tmp_pat
     # the box-mode keys are there (the top plate's load eccentricity needs the top wall id)
     assert np.isfinite(own["top_e_over_L"])
     _same(own, yade)
+
+
+def test_every_reading_of_C_is_printed_for_both_codes():
+    compare = load_script("benchmarks/yade_shear", "compare")
+    lines = compare.readings_table({"C_readings": {"sum.total.grain": 3.265, "abs.force.grain": 1.89}},
+                                   {"C_readings": {"sum.total.grain": 2.563, "abs.force.grain": 1.88}})
+    assert lines[2:] == ["| abs.force.grain | 1.89 | 1.88 |", "| sum.total.grain | 3.265 | 2.563 |"]
+    assert compare.readings_table({}, {"C_readings": {"sum.total.grain": 1.0}}) == []

@@ -11,7 +11,8 @@ rotation, n', t', m', C, coordination) and the history and samples through
 stats.json (docs/measurements.md); these are dembc internals, so a change of theirs shows
 here as an error, never as a silently different definition.  Prints a markdown table of phi_peak, phi_res, the
 residual bottom-wall friction, eps_v, B, A and t_s, dembc beside YADE with the difference
-and the issue's tolerance, and, with ``--rows N``, the first N history rows side by side.
+and the issue's tolerance, then every reading of C of both codes, and, with ``--rows N``,
+the first N history rows side by side.
 
 Exit status: 0 all checked measures within tolerance (phi +-2 deg, B +-0.05, t_s +-2 d50);
 1 some outside; 2 bad input; 3 a checked measure is missing (the YADE run stopped before
@@ -164,6 +165,16 @@ def table(dem: dict, yade: dict, rerun: dict | None = None) -> tuple[list[str], 
     return lines, 1 if outside else 3 if missing else 0
 
 
+def readings_table(dem: dict, yade: dict) -> list[str]:
+    """Every reading of C (``C_readings``, docs/measurements.md) of both codes, or none."""
+    a, b = dem.get("C_readings") or {}, yade.get("C_readings") or {}
+    names = [n for n in sorted(a) if n in b]
+    if not names:
+        return []
+    return (["| C reading | dembc | YADE |", "|---|---|---|"]
+            + [f"| {n} | {_fmt(a[n], 1.0)} | {_fmt(b[n], 1.0)} |" for n in names])
+
+
 def rows_table(hd: dict, hy: dict, n: int) -> list[str]:
     """The first ``n`` history rows of both codes (matched by u_x: both chunk alike)."""
     cols = [c for c in ROW_COLUMNS if c in hd and c in hy]
@@ -261,6 +272,9 @@ def main(argv=None) -> int:
           f"{stats.get('shear_wall_clock_s', float('nan')):.1f} s ({stats.get('threads')} thread(s)); "
           f"YADE {info['steps']} steps in {info['wall_s']:.1f} s ({info['steps_per_s']:.0f} steps/s, "
           f"{info['threads']} thread(s))")
+    readings = readings_table(c.dem, c.yade)
+    if readings:
+        print("\nC, every reading of the paper's m' (no tolerance):\n\n" + "\n".join(readings))
     if a.rows:
         print()
         print("\n".join(rows_table(c.hd, c.hy, a.rows)))
