@@ -233,6 +233,7 @@ def test_flat_facets_count_shared_edges_and_vertices_once():
         assert s.WS.ncontact[0] == 1
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")   # an ASCII STL reads without warnings
 def test_mesh_from_file_round_trip(tmp_path):
     import meshio
 

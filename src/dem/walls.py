@@ -132,7 +132,10 @@ def mesh_from_file(path, scale: float = 1.0) -> TriangleMesh:
     """
     import meshio
 
-    m = meshio.read(path)
+    # meshio tells ASCII from binary STL by reading the header as a uint32 triangle count:
+    # for an ASCII file that product overflows (a numpy RuntimeWarning, not an error)
+    with np.errstate(over="ignore"):
+        m = meshio.read(path)
     faces = []
     for block in m.cells:
         if block.type == "triangle":
