@@ -30,6 +30,7 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))   # compare
 
 import compare  # noqa: E402
+from bridge.replicates import summarize  # noqa: E402
 from dembc_common.files import sha256  # noqa: E402
 
 #: config keys allowed to differ between the RUNs of one case
@@ -41,15 +42,9 @@ def _finite(v) -> bool:
 
 
 def mean_se(xs) -> tuple[float | None, float | None]:
-    """Mean and standard error sd/sqrt(n) (None for n < 2) of the numbers ``xs``."""
-    xs = [float(x) for x in xs]
-    if not xs:
-        return None, None
-    m = math.fsum(xs) / len(xs)
-    if len(xs) < 2:
-        return m, None
-    sd = math.sqrt(math.fsum((x - m) ** 2 for x in xs) / (len(xs) - 1))
-    return m, sd / math.sqrt(len(xs))
+    """Mean and standard error sd/sqrt(n) (None for n < 2) of ``xs`` (bridge.replicates)."""
+    sm = summarize(xs)
+    return sm.mean, sm.se
 
 
 def case_key(cfg) -> dict:
