@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from dem.engine import rebuild
-from dem.materials import Material
+from dem.materials import ContactModel, Material
 from dem.packing import random_spheres
 from dem.system import SimulationError, System
 from dem.walls import Plane, rectangle, saw_tooth
@@ -147,9 +147,9 @@ def test_sphere_on_inclined_facet(theta, mu, mode):
 
 
 # --------------------------------------------------------------------------- walls
-def _static_wall_force(mesh_or_plane, pos, r=5e-4, period=(0, 0, 0)):
+def _static_wall_force(mesh_or_plane, pos, r=5e-4, period=(0, 0, 0), contact=None):
     """Force of a wall on a sphere held at ``pos`` (one evaluation, frictionless)."""
-    s = System(period=period, gravity=(0, 0, 0), damping=0.0, threads=1)
+    s = System(period=period, gravity=(0, 0, 0), damping=0.0, threads=1, contact=contact)
     g = s.add_material(Material(friction_deg=0.0))
     s.add_spheres([pos], r, g)
     walls = mesh_or_plane if isinstance(mesh_or_plane, list) else [mesh_or_plane]
@@ -220,6 +220,52 @@ def test_facet_force_continuous_across_ridge_and_edges():
         nvec = np.array([x - q[0], 0, z - q[1]]) / d
         Fa = U * 4 / 3 * E_C * r * nvec
         assert np.allclose(F, Fa, rtol=1e-9, atol=1e-9 * max(np.abs(Fa).max(), 1e-9))
+
+
+def test_facet_double_edge_is_each_flank_on_its_own():
+    """YADE's convention (ContactModel.facet_double_edge): every flank of the profile is a
+    surface of its own, so the force is the sum over the segments of each one's closest-point
+    law: twice the single force on the ridge, and the neighbouring flank's edge contact in
+    front of a flank near the tip.  Internal diagonals and the y seam stay single."""
+    d50, Rn, r = 5e-4, 0.5, 5e-4
+    D = 4e-3
+    mesh = saw_tooth(Rn, d50, 0.0, 6e-3, D, ny=4)
+    yade = ContactModel(facet_double_edge=True)
+    prof_x = np.array([2e-3, 2.5e-3, 3e-3])
+    prof_z = np.array([0.0, Rn * d50, 0.0])
+    kn = 4 / 3 * E_C * r
+    n_double = 0
+    for x in np.linspace(2.1e-3, 2.9e-3, 33):
+        for y in (0.77e-3, 1e-3):  # mid-strip, and on a seam between strips
+            z = 0.55e-3
+            pos = np.array([x, y, z])
+            F, s = _static_wall_force(mesh, pos, period=(0, D, 0), contact=yade)
+            Fa = np.zeros(3)
+            n_seg = 0
+            for k in range(2):
+                p0 = np.array([prof_x[k], prof_z[k]])
+                p1 = np.array([prof_x[k + 1], prof_z[k + 1]])
+                t = np.clip((np.array([x, z]) - p0) @ (p1 - p0) / ((p1 - p0) @ (p1 - p0)), 0, 1)
+                q = p0 + t * (p1 - p0)
+                d = np.hypot(x - q[0], z - q[1])
+                if d < r:
+                    Fa += (r - d) * kn * np.array([x - q[0], 0, z - q[1]]) / d
+                    n_seg += 1
+            assert np.allclose(F, Fa, rtol=1e-9, atol=1e-9 * max(np.abs(Fa).max(), 1e-9))
+            assert s.WS.ncontact[0] == n_seg
+            n_double += n_seg == 2
+            assert list(s.contacts().w_wall) == [0] * n_seg  # the twin keys map to the wall
+    assert n_double >= 8  # the scan crosses the band where both flanks reach the sphere
+    # on the ridge: exactly twice the single contact
+    pos = np.array([2.5e-3, 1.3e-3, Rn * d50 + 0.99 * r])
+    F1, _ = _static_wall_force(mesh, pos, period=(0, D, 0))
+    F2, s = _static_wall_force(mesh, pos, period=(0, D, 0), contact=yade)
+    assert np.allclose(F2, 2 * F1, rtol=1e-12) and s.WS.ncontact[0] == 2
+    # a flat facet pair has no crease: one contact with the flag too
+    flat = rectangle((0, 0, 0), (4e-3, 0, 0), (0, 4e-3, 0), 4, 4)
+    F, s = _static_wall_force(flat, np.array([1.25e-3, 1.25e-3, 0.98 * r]), contact=yade)
+    assert np.allclose(F, _plane_force(np.zeros(3), (0, 0, 1), [0, 0, 0.98 * r]), rtol=1e-10)
+    assert s.WS.ncontact[0] == 1
 
 
 def test_flat_facets_count_shared_edges_and_vertices_once():

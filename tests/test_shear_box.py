@@ -1,4 +1,5 @@
 """The interface shear scenario (issue 4): geometry, servo, resume, bad input."""
+import dataclasses
 import json
 import math
 import shutil
@@ -589,3 +590,28 @@ def test_specimen_from_reshears_the_same_specimen_and_refuses_other_settings(tin
     h1, h2 = read_history(src / "history.csv"), read_history(two / "history.csv")
     # one history row of a stiff tiny box: round-off grows from 1e-16 by a few orders
     assert h2["phi_w_deg"][0] == pytest.approx(h1["phi_w_deg"][0], rel=1e-6)
+
+
+def test_reshear_with_yade_ridge_contacts(tiny_run, tmp_path):
+    """--set facet_double_edge=true --specimen-from RUN: the same specimen under YADE's facet
+    convention.  Grains resting on the R_n = 1 ridges get a second contact (YADE's tiny box:
+    22 bottom contacts where dembc has 16, benchmarks/yade_shear/README.md); the flag is
+    recorded in config.json and the specimen is taken over unchanged."""
+    from bridge.cli import main
+    from dem.scenarios.shear_prep import load_specimen
+
+    cfg, root, _ = tiny_run
+    src = root / "a"
+    n_bottom = []
+    for double in (False, True):
+        sp = load_specimen(src, dataclasses.replace(cfg, facet_double_edge=double))
+        s = sp.system
+        s.run(1)
+        n_bottom.append(int(s.WS.ncontact[sp.walls["bottom"]]))
+    assert n_bottom[1] > n_bottom[0] > 0
+    out = tmp_path / "yade_edges"
+    assert main(["shear", "--rn", "1", "--model", "spheres", "--preset", "tiny", "--quiet",
+                 "--threads", "1", "--set", "facet_double_edge=true", "--specimen-from", str(src),
+                 "-o", str(out)]) == 0
+    assert json.loads((out / "config.json").read_text())["config"]["facet_double_edge"] is True
+    assert (out / "specimen.npz").read_bytes() == (src / "specimen.npz").read_bytes()

@@ -25,7 +25,7 @@ from .state import SLOTS, Bodies, Buffers, Contact, Members, Pairs, Scalars, Wal
 from .walls import Plane, TriangleMesh, Wall
 
 __all__ = ["add_material", "add_spheres", "add_bodies", "add_clumps", "add_wall", "wall_id",
-           "set_material", "set_kinematic", "set_velocities", "scale_particles", "finalize",
+           "set_material", "set_contact", "set_kinematic", "set_velocities", "scale_particles", "finalize",
            "n_bodies", "n_members", "from_state", "BODY_KEYS", "MEMBER_KEYS", "SKIN_FRACTION",
            "CLUMP_POINTS"]
 
@@ -214,6 +214,22 @@ def wall_id(s, name: str) -> int:
     raise ValueError(f"no wall named {name!r} (have {[w.name for w in s.walls]})")
 
 
+def set_contact(s, **changes) -> None:
+    """Change the contact model between runs (fields of :class:`ContactModel`), e.g.
+    ``set_contact(s, facet_double_edge=True)`` to shear a stored specimen with YADE's
+    facet convention.  Contact histories are kept; the change applies to the next step."""
+    unknown = sorted(set(changes) - set(ContactModel.__dataclass_fields__))
+    if unknown:
+        raise ValueError(f"unknown contact-model field(s) {unknown}; valid: "
+                         f"{sorted(ContactModel.__dataclass_fields__)}")
+    if "wall_radius_factor" in changes and s.walls:
+        raise ValueError("wall_radius_factor is given to each wall as it is added "
+                         "(add_wall(radius_factor=...)); it cannot change for existing walls")
+    s.contact = replace(s.contact, **changes)
+    if s._ready:
+        _contact_tables(s)
+
+
 def set_material(s, material: int, **changes) -> None:
     """Change material properties between runs (e.g. the reduced friction of specimen
     preparation): ``set_material(g, friction_deg=5.0, rolling=False)``.  Contact
@@ -241,7 +257,8 @@ def _contact_tables(s):
     s.C = Contact(E, nu, tanphi, roll_on, beta, eta, 1 if cm.stiffness == "constant" else 0,
                   float(cm.kn), float(cm.ks), bool(cm.reproject),
                   has_roll or (s._ready and s.P.mr.shape[0] == s.P.fs.shape[0]
-                               and s.P.mr.shape[0] > 0))
+                               and s.P.mr.shape[0] > 0),
+                  bool(cm.facet_double_edge))
 
 
 # ---------------------------------------------------------------------- changing bodies

@@ -59,6 +59,8 @@ def wall_geometry(walls, period, r_max: float, skin: float) -> Geometry:
     pl_p0, pl_n, pl_wall = [], [], []
     tr_v, tr_wall, tr_base = [], [], []
     tb_e, tb_v, e_t, vd_s, vd_d, feat_wall_f, feat_wall_e, feat_wall_v = ([] for _ in range(8))
+    tb_p, feat_wall_p = [], []
+    np_off = 0
     grids = []
     nb_off = ne_off = nv_off = 0
     reach = r_max + skin
@@ -84,6 +86,9 @@ def wall_geometry(walls, period, r_max: float, skin: float) -> Geometry:
         feat_wall_f.append(np.full(len(g.faces), wi))
         feat_wall_e.append(np.full(len(top.edge_tris), wi))
         feat_wall_v.append(np.full(top.n_verts, wi))
+        tb_p.append(top.face_patch + np_off)
+        feat_wall_p.append(np.full(top.n_patches, wi))
+        np_off += top.n_patches
         grids.append(triangle_grid(tri, period, reach, h))
         nb_off += len(g.faces)
         ne_off += len(top.edge_tris)
@@ -100,12 +105,13 @@ def wall_geometry(walls, period, r_max: float, skin: float) -> Geometry:
     vd_start = np.concatenate(vd_s + [[n_vd]]).astype(np.int64) if vd_d else np.zeros(1, np.int64)
     feat_wall = np.concatenate([np.asarray(pl_wall, np.int64)]
                                + [np.concatenate(x) if x else np.zeros(0, np.int64)
-                                  for x in (feat_wall_f, feat_wall_e, feat_wall_v)]).astype(np.int64)
+                                  for x in (feat_wall_f, feat_wall_e, feat_wall_v, feat_wall_p)]
+                               ).astype(np.int64)
     return Geometry(_cat(pl_p0, (0, 3)), _cat(pl_n, (0, 3)), _cat(pl_wall, (0,), np.int64),
                     tri_all, np.ascontiguousarray(nrm), _cat(tr_wall, (0,), np.int64),
                     _cat(tr_base, (0,), np.int64), _cat(tb_e, (0, 3), np.int64),
                     _cat(tb_v, (0, 3), np.int64), _cat(e_t, (0, 6)),
-                    vd_start, _cat(vd_d, (0, 3)),
+                    vd_start, _cat(vd_d, (0, 3)), _cat(tb_p, (0,), np.int64),
                     np.ascontiguousarray(feat_wall if len(feat_wall) else np.zeros(1, np.int64)),
                     *_grid_tables(grids, tr_v, len(walls)))
 

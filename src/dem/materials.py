@@ -14,6 +14,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class Material:
@@ -57,6 +59,12 @@ class ContactModel:
     K_n = 4/3 E_c r; 1: YADE Wall/Box, K_n = E_c r).
     reproject: after rotating the stored shear force with the contact frame, remove
     its normal component and restore its length (YADE does not; O(dt^2)).
+    facet_double_edge: YADE's facet convention at mesh creases, for comparison with YADE
+    only (shared/design/dem.md section 1.5, "Pitfall: convex ridges"): a sphere on a
+    convex ridge gets one edge contact from each of the two faces (twice the force), and
+    a sphere in front of one flank within reach of the ridge also gets the other flank's
+    edge contact.  False (the default): one contact per local minimum of the distance, the
+    force of the equivalent analytic surface.
     """
 
     stiffness: str = "radius"
@@ -64,6 +72,7 @@ class ContactModel:
     ks: float = 0.0
     wall_radius_factor: float = 2.0
     reproject: bool = True
+    facet_double_edge: bool = False
 
     def __post_init__(self):
         if self.stiffness not in ("radius", "constant"):
@@ -75,3 +84,6 @@ class ContactModel:
                 raise ValueError(f"constant stiffness: ks = {self.ks} N/m must be in (0, kn]")
         if not (math.isfinite(self.wall_radius_factor) and self.wall_radius_factor > 0):
             raise ValueError(f"wall_radius_factor = {self.wall_radius_factor} must be > 0")
+        for name in ("reproject", "facet_double_edge"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"contact {name} = {getattr(self, name)!r} must be True or False")

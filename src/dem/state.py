@@ -27,7 +27,7 @@ Pairs = namedtuple("Pairs", "chunk_rows row_start pj state fs n mr")
 
 #: static wall geometry (wall frame): planes, tiled triangles, base topology, grids.
 Geometry = namedtuple("Geometry", "pl_p0 pl_n pl_wall tr_v tr_n tr_wall tr_base tb_edges tb_verts "
-                                  "edge_t vd_start vd_dir feat_wall "
+                                  "edge_t vd_start vd_dir tb_patch feat_wall "
                                   "tg_origin tg_size tg_n tg_off tg_cstart tg_tri")
 
 #: wall motion and loads (Nw); force_sum accumulates the force of every step and n_sum[0]
@@ -45,7 +45,7 @@ WallScratch = namedtuple("WallScratch", "sc_key sc_int sc_geo sc_slot wf wt wk w
 
 #: material-pair tables and the contact-law switches.
 Contact = namedtuple("Contact", "E nu tanphi roll_on roll_beta roll_eta stiff_mode kn ks reproject "
-                                "has_roll")
+                                "has_roll double_edge")
 
 #: scalars of the integrator.
 #: alias: spheres only, member arrays x, v, w are the body arrays x, v, w.

@@ -124,7 +124,7 @@ class System:
 #: method's documentation (``help(System.add_spheres)``).
 METHODS = {
     builder: ("add_material", "add_spheres", "add_bodies", "add_clumps", "add_wall", "wall_id",
-              "set_material", "set_kinematic", "set_velocities", "scale_particles", "finalize"),
+              "set_material", "set_contact", "set_kinematic", "set_velocities", "scale_particles", "finalize"),
     engine: ("run", "set_time_step", "critical_time_step", "set_damping", "kinetic_energy",
              "elastic_energy", "contacts", "unbalanced_force"),
     servo: ("set_wall_velocity", "set_servo", "move_wall", "wall_displacement", "wall_force",

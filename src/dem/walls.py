@@ -163,6 +163,8 @@ class MeshTopology:
     vd_start: np.ndarray  # (nv+1,) CSR vertex -> unit directions along its incident edges
     vd_dir: np.ndarray  # (k, 3)
     n_verts: int = 0
+    face_patch: np.ndarray | None = None  # (nf,) planar patch of each face, 0..n_patches-1
+    n_patches: int = 0
 
 
 def mesh_topology(mesh: TriangleMesh, period) -> MeshTopology:
@@ -222,10 +224,26 @@ def mesh_topology(mesh: TriangleMesh, period) -> MeshTopology:
             tri_edges[f, k] = e
     vd_start = np.concatenate([[0], np.cumsum([len(d) for d in vdirs])]).astype(np.int64)
     vd_dir = np.array([u for d in vdirs for u in d], float).reshape(-1, 3)
-    return MeshTopology(tv.astype(np.int64), tri_edges.astype(np.int64),
-                        np.array(edge_tris, np.int64).reshape(-1, 2),
-                        np.array(edge_verts, np.int64).reshape(-1, 2),
-                        np.array(edge_t, float).reshape(-1, 6), vd_start, vd_dir, nv)
+    edge_tris = np.array(edge_tris, np.int64).reshape(-1, 2)
+    edge_t = np.array(edge_t, float).reshape(-1, 6)
+    n_patches, face_patch = planar_patches(len(mesh.faces), edge_tris, edge_t)
+    return MeshTopology(tv.astype(np.int64), tri_edges.astype(np.int64), edge_tris,
+                        np.array(edge_verts, np.int64).reshape(-1, 2), edge_t, vd_start, vd_dir,
+                        nv, face_patch, n_patches)
+
+
+def planar_patches(n_faces: int, edge_tris: np.ndarray, edge_t: np.ndarray, tol: float = 1e-9):
+    """Faces joined across edges whose two faces are coplanar (in-face directions opposite):
+    the flat pieces of a mesh (a saw-tooth's flanks).  Returns (n_patches, patch id per face)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    inner = edge_tris[:, 1] >= 0
+    flat = inner & (np.linalg.norm(edge_t[:, :3] + edge_t[:, 3:], axis=1) < tol)
+    a, b = edge_tris[flat, 0], edge_tris[flat, 1]
+    graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(n_faces, n_faces))
+    n, labels = connected_components(graph, directed=False)
+    return int(n), labels.astype(np.int64)
 
 
 def tile_mesh(mesh: TriangleMesh, period, reach: float):

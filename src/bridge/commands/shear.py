@@ -5,6 +5,8 @@
     dembc shear ... -o runs/rn0.5 --resume          # continue an interrupted run
     dembc shear ... --threads 2 --specimen-from runs/rn0.5 -o runs/rn0.5_2t
                                                     # the same specimen again (round-off only)
+    dembc shear ... --set facet_double_edge=true --specimen-from runs/rn0.5 -o runs/rn0.5_yadeedge
+                                                    # ... with YADE's double ridge contacts
 
 The folder gets config.json, specimen.npz, history.csv, particles.pvd (+ VTU files for
 ParaView), profiles.csv and, at the end, stats.json (read by ``dembc fit``).
@@ -27,7 +29,8 @@ def add_arguments(p):
     p.add_argument("--specimen-from", metavar="RUN",
                    help="shear the specimen of run folder RUN instead of preparing one; the "
                         "settings must be RUN's but for --threads (a rerun that differs by "
-                        "round-off: the case's chaotic spread)")
+                        "round-off: the case's chaotic spread) and facet_double_edge (YADE's "
+                        "wall convention on the same specimen)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

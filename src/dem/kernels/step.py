@@ -97,11 +97,12 @@ def run_steps(nsteps, B, M, P, G, WS, WR, WK, C, S, BUF, clock, timers):
             wall_forces(WR.chunk_r, WR.rows, WR.start, WR.feat,
                         M.x, M.x0, M.v, M.w, M.rad, M.mat,
                         G.pl_p0, G.pl_n, G.pl_wall, G.tr_v, G.tr_n, G.tr_wall, G.tr_base,
-                        G.tb_edges, G.tb_verts, G.edge_t, G.vd_start, G.vd_dir,
+                        G.tb_edges, G.tb_verts, G.edge_t, G.vd_start, G.vd_dir, G.tb_patch,
                         WS.disp, WS.disp0, WS.vel, WS.mat, WS.radf, WS.origin, G.feat_wall,
                         WR.key, WR.rec,
                         C.E, C.nu, C.tanphi, C.roll_on, C.roll_beta, C.roll_eta,
                         S.period, dt, C.stiff_mode, C.kn, C.ks, C.reproject, C.has_roll,
+                        C.double_edge,
                         WK.sc_key, WK.sc_int, WK.sc_geo, WK.sc_slot,
                         BUF.f, BUF.t, WK.wf, WK.wt, WK.wk, WK.wn, WK.overflow)
         if timed:

@@ -7,7 +7,8 @@ build stay the right image; meshes are tiled by one period on each side so that 
 are ordinary shared edges).
 
 Feature keys (history keys): plane p -> p; face of base triangle t -> Np + t;
-edge e -> Np + NB + e; vertex v -> Np + NB + NE + v.  A sphere touching several
+edge e -> Np + NB + e; vertex v -> Np + NB + NE + v; with ``double_edge``, planar patch
+p -> Np + NB + NE + NV + p.  A sphere touching several
 features of one mesh keeps only contacts whose closest point is a local minimum of
 the distance over the surface (an edge contact is dropped when the sphere centre
 lies in front of an adjacent face, a vertex contact when it lies ahead along an
@@ -15,6 +16,13 @@ incident edge); equal keys (a shared edge seen from both faces) count once.  So 
 facet pair, in a valley or on a ridge gets the force of the equivalent analytic
 surface.  When a contact moves onto an adjacent feature (its contact point moves
 by less than the sphere radius), the shear-force history is carried over.
+
+``double_edge`` (ContactModel.facet_double_edge) reproduces YADE's facets or boxes, for
+comparison only: each planar patch of a mesh (faces joined across coplanar edges, e.g. a
+saw-tooth flank) is a surface of its own with one contact at its closest point, so a
+sphere on a convex ridge gets two contacts with the same point and normal (twice the
+force), and a sphere in front of one flank within reach of the ridge also gets the other
+flank's edge contact.
 
 Wall contacts follow YADE's facet convention: reference radii R_w = f_w r (f_w = 2
 for facets: K_n = 4/3 E r) and R_s = r; contact point c = x - (r - U/2) n with n
@@ -37,6 +45,7 @@ NSLOT = 16
 MAXC = 24  # contacts considered per member per step (overflow flagged)
 
 FACE, EDGE, VERTEX, PLANE = 0, 1, 2, 3
+PATCH = 4  # double_edge: the closest point of one planar patch
 
 
 @njit(**JIT)
@@ -200,11 +209,11 @@ def remap_slots(old_rows, old_key, old_rec, new_rows, new_key, new_rec):
 def wall_forces(chunk_r, rows, rstart, feat,
                 x, x0, mvel, mspin, rad, mmat,
                 pl_p0, pl_n, pl_wall, tr_v, tr_n, tr_wall, tr_base,
-                tb_edges, tb_verts, edge_t, vd_start, vd_dir,
+                tb_edges, tb_verts, edge_t, vd_start, vd_dir, tb_patch,
                 w_disp, w_disp0, w_vel, w_mat, w_radf, w_origin, feat_wall,
                 slot_key, slot_rec,
                 mat_E, mat_nu, tanphi, roll_on, roll_beta, roll_eta,
-                period, dt, stiff_mode, kn_c, ks_c, reproject, has_roll,
+                period, dt, stiff_mode, kn_c, ks_c, reproject, has_roll, double_edge,
                 sc_key, sc_int, sc_geo, sc_slot,
                 f_buf, t_buf, wf_buf, wt_buf, wk_buf, wn_buf, overflow):
     """Wall contact forces of all candidate rows, chunked like the pair loop.
@@ -215,11 +224,14 @@ def wall_forces(chunk_r, rows, rstart, feat,
     Scratch per chunk: sc_key (nchunk, MAXC), sc_int (nchunk, MAXC, 4) = (type, id,
     wall, slot), sc_geo (nchunk, MAXC, 8) = (n, U, c, ok), sc_slot (nchunk, S).
     feat_wall (nkeys,): the wall owning each feature key.
+    double_edge (ContactModel.facet_double_edge): one contact per planar patch (tb_patch of
+    each base triangle), at the patch's closest point, as YADE's facets and boxes.
     """
     nchunk = chunk_r.shape[0] - 1
     npl = pl_p0.shape[0]
     nb = tb_edges.shape[0]
     ne = edge_t.shape[0]
+    patch_off = npl + nb + ne + vd_start.shape[0] - 1
     nslot = slot_key.shape[1]
     for ch in prange(nchunk):
         for row in range(chunk_r[ch], chunk_r[ch + 1]):
@@ -296,10 +308,22 @@ def wall_forces(chunk_r, rows, rstart, feat,
                             typ = VERTEX
                             fid = tb_verts[base, reg - 4]
                             key = npl + nb + ne + fid
+                    if double_edge:
+                        typ = PATCH
+                        fid = tb_patch[base]
+                        key = patch_off + fid
                 dup = False
                 for a in range(m):
                     if sc_key[ch, a] == key:
                         dup = True
+                        if typ == PATCH and r - dist > sc_geo[ch, a, 3]:  # the patch's closest point
+                            sc_geo[ch, a, 0] = nx
+                            sc_geo[ch, a, 1] = ny
+                            sc_geo[ch, a, 2] = nz
+                            sc_geo[ch, a, 3] = r - dist
+                            sc_geo[ch, a, 4] = qx
+                            sc_geo[ch, a, 5] = qy
+                            sc_geo[ch, a, 6] = qz
                         break
                 if dup:
                     continue
@@ -346,10 +370,11 @@ def wall_forces(chunk_r, rows, rstart, feat,
             # the same contact point reached through two features (a projection exactly on a
             # shared edge or vertex): keep one, preferring the face
             for a in range(m):
-                if sc_geo[ch, a, 7] == 0.0:
+                if sc_geo[ch, a, 7] == 0.0 or sc_int[ch, a, 0] == PATCH:
                     continue
                 for b in range(a):
-                    if sc_geo[ch, b, 7] == 0.0 or sc_int[ch, b, 2] != sc_int[ch, a, 2]:
+                    if (sc_geo[ch, b, 7] == 0.0 or sc_int[ch, b, 2] != sc_int[ch, a, 2]
+                            or sc_int[ch, b, 0] == PATCH):
                         continue
                     d2 = ((sc_geo[ch, a, 4] - sc_geo[ch, b, 4]) ** 2 + (sc_geo[ch, a, 5] - sc_geo[ch, b, 5]) ** 2
                           + (sc_geo[ch, a, 6] - sc_geo[ch, b, 6]) ** 2)

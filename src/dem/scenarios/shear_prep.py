@@ -20,7 +20,7 @@ import numpy as np
 from dembc_common.files import atomic_write_json, read_json
 
 from .. import measure
-from ..materials import Material
+from ..materials import ContactModel, Material
 from ..packing import random_spheres
 from ..system import System, random_quaternions
 from ..walls import Plane, rectangle, saw_tooth
@@ -157,7 +157,8 @@ def build_specimen(cfg: ShearBoxConfig) -> Specimen:
     period = (cfg.length if cfg.mode == "periodic" else 0.0, cfg.width, 0.0)
     s = System(period=period, gravity=GRAVITY, damping=cfg.prep_damping,
                dt_safety=cfg.dt_safety, mass_scale=cfg.density_scaling,
-               threads=cfg.threads or None)
+               threads=cfg.threads or None,
+               contact=ContactModel(facet_double_edge=cfg.facet_double_edge))
     mats = _add_materials(s, cfg)
     g = _add_grains(s, cfg, rng, mats["grain"])
     walls, z_top_ref = _add_walls(s, cfg, g["z_hi"], mats)
@@ -309,5 +310,7 @@ def load_specimen(folder, cfg: ShearBoxConfig | None = None, name="specimen", me
     cfg0 = ShearBoxConfig.from_dict(meta["config"])
     s = System.load(os.path.join(folder, f"{name}.npz"),
                     threads=(cfg.threads if cfg and cfg.threads else None))
+    if cfg is not None and cfg.facet_double_edge != s.contact.facet_double_edge:
+        s.set_contact(facet_double_edge=cfg.facet_double_edge)  # one specimen, both conventions
     return Specimen(s, cfg or cfg0, {k: int(v) for k, v in meta["walls"].items()},
                     float(meta["grain_volume"]), meta["info"])

@@ -483,13 +483,15 @@ class _Session:
 
 #: configuration fields that may differ when a run shears another run's specimen again
 #: (:func:`specimen_source_check`): the thread count changes round-off only
-RESHEAR_MAY_DIFFER = ("threads",)
+#: fields a reshear of a stored specimen may change: the thread count (round-off only) and
+#: the wall-contact convention (the same specimen under YADE's facet convention)
+RESHEAR_MAY_DIFFER = ("threads", "facet_double_edge")
 
 
 def specimen_source_check(cfg: ShearBoxConfig, source) -> None:
     """Raise ValueError (one line) unless ``source`` is a run folder with a specimen made
     with ``cfg`` (all fields but :data:`RESHEAR_MAY_DIFFER` equal): shearing that specimen
-    again with ``cfg`` repeats the run but for round-off."""
+    again with ``cfg`` repeats the run but for round-off (or for the wall convention)."""
     source = os.fspath(source)
     for name in ("specimen.npz", "specimen.json"):
         if not os.path.exists(os.path.join(source, name)):
