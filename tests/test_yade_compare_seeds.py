@@ -60,3 +60,19 @@ def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "c.json"
     assert _cs().main([str(tmp_path / "nope"), "--json", str(out)]) == 2
     assert "is missing" in capsys.readouterr().err and not out.exists()
+
+
+def test_reruns_are_grouped_by_specimen_and_wall_convention():
+    """--edges yade judges each specimen by its facet_double_edge reruns only; the default
+    never averages them in; a specimen without a run of the convention asked is an error."""
+    cs = _cs()
+    spec = {"r1": "h1", "r2": "h2", "r1_2t": "h1", "r1_edge": "h1", "r2_edge": "h2", "x": "h9"}
+    edge = {"r1": False, "r2": False, "r1_2t": False, "r1_edge": True, "r2_edge": True}
+    args = (spec.get, edge.get)
+    reruns = ["r1_2t", "r1_edge", "r2_edge"]
+    assert cs.group_runs(["r1", "r2"], reruns, False, *args) == [["r1", "r1_2t"], ["r2"]]
+    assert cs.group_runs(["r1", "r2"], reruns, True, *args) == [["r1_edge"], ["r2_edge"]]
+    with pytest.raises(cs.compare.CompareError, match="no dembc run of r2's specimen"):
+        cs.group_runs(["r1", "r2"], ["r1_edge"], True, *args)
+    with pytest.raises(cs.compare.CompareError, match="x is not a rerun"):
+        cs.group_runs(["r1", "r2"], ["x"], False, *args)

@@ -2,12 +2,17 @@
 paired differences.
 
     python benchmarks/yade_shear/compare_seeds.py RUN [RUN ...] [--rerun RUN2 ...] [--json F]
+        [--edges yade]
 
 Each RUN is a dembc shear run folder whose specimen was exported and sheared by YADE into
 ``RUN/yade`` (benchmarks/yade_shear/README.md); the RUNs are one case (model, R_n, preset)
 with different seeds.  Every pair is measured as ``compare.py`` measures it.  ``--rerun``
 adds dembc reruns of a RUN's specimen (``dembc shear --specimen-from RUN``, e.g. on another
 thread count): dembc's value for that specimen is then the mean over RUN and its reruns.
+``--edges yade`` judges instead the reruns made with YADE's ridge convention (``dembc shear
+--specimen-from RUN --set facet_double_edge=true``): dembc's value for a specimen is the mean
+over its reruns with that convention, and every specimen needs one.  Runs of the other
+convention are never averaged in.
 
 One run of the 16 mm box is one draw of a chaotic process: the same specimen on another
 thread count (round-off only) moved φ_res by +4.3° at R_n = 1 (benchmarks/RESULTS.md), so one
@@ -115,12 +120,42 @@ def table(pairs: list[tuple[list[dict], dict]]) -> tuple[list[str], int, list[di
     return lines, 1 if outside else 3 if missing else 0, rows
 
 
+def _double_edge(run: str) -> bool:
+    cfg = compare.read_json(os.path.join(run, "config.json"))["config"]
+    return bool(cfg.get("facet_double_edge", False))
+
+
+def group_runs(runs, reruns, want: bool, specimen_of, double_edge_of) -> list[list[str]]:
+    """The dembc folders judged for each RUN's specimen: the RUN itself and its reruns
+    (same ``specimen_of``, a hash) whose ``double_edge_of`` is ``want``.  CompareError for a
+    rerun of no RUN's specimen, or a specimen left with no folder of that convention."""
+    specs = [specimen_of(r) for r in runs]
+    groups = [[r] if double_edge_of(r) == want else [] for r in runs]
+    for rr in reruns:
+        h = specimen_of(rr)
+        if h is None or h not in specs:
+            raise compare.CompareError(f"{rr} is not a rerun of any RUN's specimen "
+                                       "(its specimen.npz matches none)")
+        if double_edge_of(rr) == want:
+            groups[specs.index(h)].append(rr)
+    for r, g in zip(runs, groups):
+        if not g:
+            raise compare.CompareError(
+                f"no dembc run of {r}'s specimen with facet_double_edge={want}: make one with "
+                f"dembc shear --specimen-from {r} --set facet_double_edge={str(want).lower()} "
+                "and give it with --rerun")
+    return groups
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", metavar="RUN",
                     help="dembc shear run folders of one case, each with its YADE run in RUN/yade")
     ap.add_argument("--rerun", nargs="+", default=[], metavar="RUN2",
                     help="dembc reruns of a RUN's specimen (dembc shear --specimen-from RUN)")
+    ap.add_argument("--edges", choices=("dembc", "yade"), default="dembc",
+                    help="the wall convention of the dembc runs judged: dembc's (one contact per "
+                         "local minimum; the RUNs) or YADE's (facet_double_edge reruns)")
     ap.add_argument("--json", help="write the table's rows here as JSON")
     a = ap.parse_args(argv)
     try:
@@ -139,16 +174,13 @@ def main(argv=None) -> int:
                 raise compare.CompareError(
                     f"{r} is another case than {a.runs[0]}: {', '.join(diff)} differ "
                     f"(only {', '.join(MAY_DIFFER)} may)")
-        dem = [[c.dem] for c in cases]
-        specs = [sha256(os.path.join(r, "specimen.npz")) for r in a.runs]
-        for rr in a.rerun:
-            path = os.path.join(rr, "specimen.npz")
-            h = sha256(path) if os.path.isfile(path) else None
-            if h not in specs:
-                raise compare.CompareError(f"{rr} is not a rerun of any RUN's specimen "
-                                           "(its specimen.npz matches none)")
-            k = specs.index(h)
-            dem[k].append(compare.read_rerun(a.runs[k], rr))
+        want = a.edges == "yade"
+        groups = group_runs(a.runs, a.rerun, want,
+                            lambda r: sha256(os.path.join(r, "specimen.npz"))
+                            if os.path.isfile(os.path.join(r, "specimen.npz")) else None,
+                            _double_edge)
+        dem = [[c.dem if f == r else compare.read_rerun(r, f) for f in g]
+               for r, c, g in zip(a.runs, cases, groups)]
     except compare.CompareError as exc:
         print(f"compare_seeds: {exc}", file=sys.stderr)
         return 2
@@ -157,13 +189,15 @@ def main(argv=None) -> int:
     print(f"## dembc vs YADE over {len(cases)} specimens: {cfg.model}, R_n = {cfg.Rn}, "
           f"{cfg.length * 1e3:g} x {cfg.width * 1e3:g} mm, seeds "
           + ", ".join(str(c.cfg.seed) for c in cases)
-          + (f"; dembc reruns: {sum(len(d) - 1 for d in dem)}" if a.rerun else "") + "\n")
+          + (f"; dembc runs per specimen: {', '.join(str(len(d)) for d in dem)}" if a.rerun else "")
+          + ("; dembc with YADE's ridge convention (facet_double_edge)" if want else "") + "\n")
     print("\n".join(lines))
     if a.json:
         from dembc_common.files import atomic_write_json
 
         atomic_write_json(a.json, {"runs": [os.path.abspath(r) for r in a.runs],
                                    "reruns": [os.path.abspath(r) for r in a.rerun],
+                                   "edges": a.edges,
                                    "rows": rows, "status": status})
     return status
 
