@@ -5,6 +5,7 @@ not needed (nor imported)."""
 import json
 
 import numpy as np
+import pytest
 
 from dem.scenarios import shear_box as sb
 from dem.scenarios.shear_remeasure import residual_state_files, run_at_state
@@ -62,3 +63,19 @@ def test_every_reading_of_C_is_printed_for_both_codes():
                                    {"C_readings": {"sum.total.grain": 2.563, "abs.force.grain": 1.88}})
     assert lines[2:] == ["| abs.force.grain | 1.89 | 1.88 |", "| sum.total.grain | 3.265 | 2.563 |"]
     assert compare.readings_table({}, {"C_readings": {"sum.total.grain": 1.0}}) == []
+
+
+def test_the_long_window_is_the_mean_friction_of_its_rows():
+    """phi over rows u_x >= 0.4 u_max: atan of the summed forces (rows of equal steps)."""
+    cmp = load_script("benchmarks/yade_shear", "compare")
+    u = np.arange(1, 11) * 5e-4                   # rows to u_max = 5 mm; 2 mm is row 4
+    T = np.where(u >= 2e-3, 3.0, 100.0)           # the early rows must not count
+    N = np.where(u >= 2e-3, np.linspace(3.0, 5.0, 10), 1.0)
+    h = {"u_x": u, "T": T, "N": N, "T_bottom": 0.5 * T, "N_bottom": N}
+    got = cmp.long_window(h, 5e-3)
+    sel = u >= 2e-3 - 1e-12
+    assert got["phi_w_long_deg"] == pytest.approx(np.degrees(np.arctan(T[sel].sum() / N[sel].sum())),
+                                                  rel=1e-12)
+    assert got["phi_bottom_long_deg"] == pytest.approx(
+        np.degrees(np.arctan(0.5 * T[sel].sum() / N[sel].sum())), rel=1e-12)
+    assert cmp.long_window({k: v[:3] for k, v in h.items()}, 5e-3) == {}

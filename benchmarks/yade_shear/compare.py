@@ -52,7 +52,15 @@ MEASURES = [("phi_peak_deg", "phi_peak [deg]", 2.0, 1.0),
             ("C", "C", None, 1.0),
             ("coordination_res", "Z residual", None, 1.0),
             ("sigma_n_err_max", "max |sigma_n error| [%]", None, 100.0),
-            ("leaked_grains", "leaked grains", None, 1.0)]
+            ("leaked_grains", "leaked grains", None, 1.0),
+            ("phi_w_long_deg", "phi_w over the long window [deg]", None, 1.0),
+            ("phi_bottom_long_deg", "phi_bottom over the long window [deg]", None, 1.0)]
+#: the long window: history rows with u_x >= LONG_FROM u_max (the quick box: 2-5 mm, 60 rows
+#: against the residual window's 20).  One quick-box run's phi_w wanders by 3-5 deg from one
+#: mm to the next (rerunning a specimen on another thread count moved its residual phi_w by
+#: up to 4.3 deg, benchmarks/RESULTS.md), so this mean over three times the rows is printed
+#: beside the paper's residual measures as a less noisy estimate of the same friction.
+LONG_FROM = 0.4
 #: history columns printed by --rows (dembc/YADE)
 ROW_COLUMNS = ("phi_w_deg", "N", "T", "N_bottom", "T_bottom", "eps_v", "coordination")
 
@@ -119,6 +127,21 @@ def short_run_peaks(cfg: ShearBoxConfig, hd: dict, hy: dict, u_end: float) -> tu
             u[keep], np.asarray(h["phi_w_deg"], float)[keep], window=window,
             residual=cfg.residual).peak}
     return peak(hd), peak(hy)
+
+
+def long_window(h: dict, u_max: float) -> dict:
+    """phi_w = atan(sum T / sum N) and the bottom wall's atan(sum T_b / sum N_b) over the
+    history rows with u_x >= LONG_FROM u_max [deg] (the rows' forces are means over equal
+    steps, so the sums are the window's means); {} if no row is there."""
+    sel = np.asarray(h["u_x"]) >= LONG_FROM * u_max - U_TOL
+    if not sel.any():
+        return {}
+
+    def deg(t, n):
+        return math.degrees(math.atan2(float(np.sum(np.asarray(h[t])[sel])),
+                                       float(np.sum(np.asarray(h[n])[sel]))))
+
+    return {"phi_w_long_deg": deg("T", "N"), "phi_bottom_long_deg": deg("T_bottom", "N_bottom")}
 
 
 def _fmt(v, scale: float) -> str:
@@ -201,7 +224,10 @@ def read_rerun(run: str, rerun: str) -> dict:
     if sha256(spec2) != sha256(os.path.join(run, "specimen.npz")):
         raise CompareError(f"{rerun} sheared another specimen than {run} (specimen.npz differs); "
                            "make it with dembc shear --specimen-from RUN")
-    return read_json(os.path.join(rerun, "stats.json"))["results"]
+    res = dict(read_json(os.path.join(rerun, "stats.json"))["results"])
+    cfg = read_json(os.path.join(rerun, "config.json"))["config"]
+    res.update(long_window(read_history(os.path.join(rerun, "history.csv")), cfg["u_max"]))
+    return res
 
 
 def load_case(run: str, yade: str) -> SimpleNamespace:
@@ -229,6 +255,8 @@ def load_case(run: str, yade: str) -> SimpleNamespace:
     yres, hy = yade_results(cfg, yade, walls, inp["shear"]["z_top0"])
     hd = read_history(os.path.join(run, "history.csv"))
     note = ""
+    dem = {**dem, **long_window(hd, cfg.u_max)}
+    yres = {**yres, **long_window(hy, cfg.u_max)}
     if info["u_max"] < cfg.u_max - U_TOL:   # a short YADE run: both histories up to its end
         dem, yres = short_run_peaks(cfg, hd, hy, info["u_max"])
         note = (f"\nYADE stopped at u_x = {info['u_max'] * 1e3:g} mm: phi_peak of both histories "
