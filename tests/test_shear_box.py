@@ -615,3 +615,8 @@ def test_reshear_with_yade_ridge_contacts(tiny_run, tmp_path):
                  "-o", str(out)]) == 0
     assert json.loads((out / "config.json").read_text())["config"]["facet_double_edge"] is True
     assert (out / "specimen.npz").read_bytes() == (src / "specimen.npz").read_bytes()
+    # the saved states keep the convention (a resumed or remeasured run goes on with it)
+    from dem.scenarios.shear_remeasure import residual_state_files
+
+    state = System.load(residual_state_files(out)[0])
+    assert state.contact.facet_double_edge is True
