@@ -192,6 +192,15 @@ def test_saw_tooth_valley_and_ridge_equal_analytic_planes():
         assert s.WS.ncontact[0] == 1
 
 
+def _closest_on_segment(x, z, prof_x, prof_z, k):
+    """Distance from (x, z) to segment k of the 2D profile polyline, and the closest point."""
+    p0 = np.array([prof_x[k], prof_z[k]])
+    p1 = np.array([prof_x[k + 1], prof_z[k + 1]])
+    t = np.clip((np.array([x, z]) - p0) @ (p1 - p0) / ((p1 - p0) @ (p1 - p0)), 0, 1)
+    q = p0 + t * (p1 - p0)
+    return np.hypot(x - q[0], z - q[1]), q
+
+
 def test_facet_force_continuous_across_ridge_and_edges():
     """Scan a sphere across a ridge and along a flank: force = closest-point law of the profile."""
     d50, Rn, r = 5e-4, 0.5, 5e-4
@@ -207,11 +216,7 @@ def test_facet_force_continuous_across_ridge_and_edges():
         # analytic: nearest point on the 2D polyline (each segment and the shared tip once)
         best = None
         for k in range(2):
-            p0 = np.array([prof_x[k], prof_z[k]])
-            p1 = np.array([prof_x[k + 1], prof_z[k + 1]])
-            t = np.clip((np.array([x, z]) - p0) @ (p1 - p0) / ((p1 - p0) @ (p1 - p0)), 0, 1)
-            q = p0 + t * (p1 - p0)
-            d = np.hypot(x - q[0], z - q[1])
+            d, q = _closest_on_segment(x, z, prof_x, prof_z, k)
             if best is None or d < best[0]:
                 best = (d, q)
         d, q = best
@@ -243,11 +248,7 @@ def test_facet_double_edge_is_each_flank_on_its_own():
             Fa = np.zeros(3)
             n_seg = 0
             for k in range(2):
-                p0 = np.array([prof_x[k], prof_z[k]])
-                p1 = np.array([prof_x[k + 1], prof_z[k + 1]])
-                t = np.clip((np.array([x, z]) - p0) @ (p1 - p0) / ((p1 - p0) @ (p1 - p0)), 0, 1)
-                q = p0 + t * (p1 - p0)
-                d = np.hypot(x - q[0], z - q[1])
+                d, q = _closest_on_segment(x, z, prof_x, prof_z, k)
                 if d < r:
                     Fa += (r - d) * kn * np.array([x - q[0], 0, z - q[1]]) / d
                     n_seg += 1

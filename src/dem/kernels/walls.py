@@ -99,6 +99,18 @@ def closest_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
     return (ax + abx * v + acx * w, ay + aby * v + acy * w, az + abz * v + acz * w, 0)
 
 
+@njit(**JIT, inline="always")
+def _set_geo(sc_geo, ch, a, nx, ny, nz, U, qx, qy, qz):
+    """Scratch geometry of gathered contact a: normal, overlap U, contact point."""
+    sc_geo[ch, a, 0] = nx
+    sc_geo[ch, a, 1] = ny
+    sc_geo[ch, a, 2] = nz
+    sc_geo[ch, a, 3] = U
+    sc_geo[ch, a, 4] = qx
+    sc_geo[ch, a, 5] = qy
+    sc_geo[ch, a, 6] = qz
+
+
 @njit(**JIT)
 def _grid_cell(w, px, py, pz, tg_origin, tg_size, tg_n):
     """Cell of wall w's triangle grid containing the wall-frame point p, or -1."""
@@ -317,13 +329,7 @@ def wall_forces(chunk_r, rows, rstart, feat,
                     if sc_key[ch, a] == key:
                         dup = True
                         if typ == PATCH and r - dist > sc_geo[ch, a, 3]:  # the patch's closest point
-                            sc_geo[ch, a, 0] = nx
-                            sc_geo[ch, a, 1] = ny
-                            sc_geo[ch, a, 2] = nz
-                            sc_geo[ch, a, 3] = r - dist
-                            sc_geo[ch, a, 4] = qx
-                            sc_geo[ch, a, 5] = qy
-                            sc_geo[ch, a, 6] = qz
+                            _set_geo(sc_geo, ch, a, nx, ny, nz, r - dist, qx, qy, qz)
                         break
                 if dup:
                     continue
@@ -335,13 +341,7 @@ def wall_forces(chunk_r, rows, rstart, feat,
                 sc_int[ch, m, 1] = fid
                 sc_int[ch, m, 2] = w
                 sc_int[ch, m, 3] = -1
-                sc_geo[ch, m, 0] = nx
-                sc_geo[ch, m, 1] = ny
-                sc_geo[ch, m, 2] = nz
-                sc_geo[ch, m, 3] = r - dist
-                sc_geo[ch, m, 4] = qx
-                sc_geo[ch, m, 5] = qy
-                sc_geo[ch, m, 6] = qz
+                _set_geo(sc_geo, ch, m, nx, ny, nz, r - dist, qx, qy, qz)
                 sc_geo[ch, m, 7] = 1.0
                 m += 1
             # ---- keep only local minima of the distance over the surface: an edge contact
