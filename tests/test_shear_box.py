@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from dem.materials import Material
+from dem import wall_measures
 from dem.scenarios import shear_box as sb
 from dem.system import System
 from dem.walls import Plane, saw_tooth
@@ -142,7 +143,9 @@ def test_shear_cli_bad_input_exits_2_writes_nothing(tmp_path, capsys, args, matc
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("tiny")
-    cfg = sb.make_config("tiny", Rn=1.0, model="spheres", overrides={"threads": 1})
+    # sphere_orientation: every reading of omega is measured (the motion is the same)
+    cfg = sb.make_config("tiny", Rn=1.0, model="spheres",
+                         overrides={"threads": 1, "sphere_orientation": True})
     stats = sb.run_shear(cfg, root / "a", progress=False, log=lambda *a: None)
     return cfg, root, stats
 
@@ -164,6 +167,10 @@ def test_tiny_run_folder_and_stats_contract(tiny_run):
     assert r["u_x"] == pytest.approx(0.5 * sum(cfg.residual), abs=cfg.history_du)
     # tiny shears fast (I = 1e-2): the servo lags the dilation (0.31 measured after the seam fix)
     assert abs(r["sigma_n_err_res"]) < 0.4
+    # every reading of omega is written; the default one is omega and A themselves
+    assert r["omega_reading"] == "accumulated" and set(r["A_readings"]) == set(wall_measures.OMEGA_READINGS)
+    assert r["omega_readings"]["accumulated"] == pytest.approx(r["omega"], rel=1e-12)
+    assert r["A_readings"]["accumulated"] == r["A"]  # None where the slip is unresolvable
 
 
 def test_sigma_n_err_max_is_the_largest_shearing_row(tiny_run):
@@ -230,6 +237,7 @@ def test_resume_after_interruption_matches_uninterrupted_run(tiny_run):
     extra = System.load_extra(b / "checkpoint.npz")
     n = System.load(b / "checkpoint.npz", threads=1).n_bodies
     assert extra["X0"].shape == (n, 3) and extra["u_prev"].shape == (n,)
+    assert extra["q0"].shape == (n, 4)  # the orientations at the start: omega_readings
     stats_b = sb.run_shear(cfg, b, resume=True, progress=False, log=lambda *a: None)
     assert stats_b["results"] == stats["results"]
     assert (b / "history.csv").read_text().splitlines() == a_hist
@@ -509,6 +517,8 @@ def test_box_lateral_walls_held_or_following_the_top(tmp_path, motion):
     e_core = core_void_ratio(load_specimen(tmp_path / motion))
     assert r["e0_core"] == pytest.approx(e_core, rel=1e-12)
     assert r["e0_core"] < stats["config"]["e0"]
+    # spheres without sphere_orientation: only the accumulated omega is known
+    assert r["omega_readings"] is None and r["A_readings"] is None
 
 
 def test_runaway_in_the_preparation_saves_the_state_in_the_run_folder(tmp_path, monkeypatch):

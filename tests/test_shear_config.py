@@ -179,7 +179,7 @@ def test_old_config_json_stays_equal():
            "template": "paper", "seed": 1, "threads": 0}
     cfg = sb.make_config("quick_periodic", 0.5, "spheres")
     added = {"lateral_walls", "save_residual_states",   # fields of 2026-12-18, at their defaults
-             "facet_double_edge"}                        # 2026-12-24
+             "facet_double_edge", "sphere_orientation"}  # 2026-12-24
     assert set(cfg.to_dict()) - set(old) == added and set(old) <= set(cfg.to_dict())
     now = json.loads(json.dumps(cfg.to_dict()))
     assert {k: v for k, v in now.items() if k not in added} == old

@@ -146,3 +146,39 @@ def test_on_a_flank_the_normal_force_adds_to_t_but_not_to_m(alpha_deg):
     c = wm.combine_readings([wm.moment_readings(**args)], D50)
     expected = D50 / R * (Fn * math.sin(a) / Ft + math.cos(a))
     assert c["sum.force.grain"] == pytest.approx(expected, rel=1e-12)
+
+
+def _q_axis(axis, angle):
+    """Unit quaternion (w, x, y, z) of a rotation by ``angle`` [rad] about unit ``axis``."""
+    return np.r_[math.cos(angle / 2), math.sin(angle / 2) * np.asarray(axis, float)][None, :]
+
+
+def test_omega_readings_of_a_rotation_about_y_alone_agree_below_pi():
+    th = np.array([0.3, -1.2, 3.0])
+    q0 = np.repeat(_q_axis((1, 0, 0), 0.0), 3, axis=0)
+    q = np.concatenate([_q_axis((0, 1, 0), a) for a in th])
+    r = wm.omega_readings(th, q0, q)
+    assert set(r) == set(wm.OMEGA_READINGS) and wm.OMEGA_DEFAULT in r
+    for k in wm.OMEGA_READINGS:
+        np.testing.assert_allclose(r[k], th, rtol=1e-12)  # round-off only
+
+
+def test_orientation_readings_wrap_at_pi_as_yade_state_rot_does():
+    """YADE 2023.02a, checked on 2026-12-24 with ``yade -n -x``: State.rot() of a rotation
+    by 4.0 rad about y (refOri the identity) reads -2.2832 = 4 - 2 pi; the accumulated
+    rotation keeps 4.0."""
+    r = wm.omega_readings([4.0], _q_axis((1, 0, 0), 0.0), _q_axis((0, 1, 0), 4.0))
+    assert r["accumulated"][0] == 4.0
+    assert r["rotvec"][0] == pytest.approx(4.0 - 2 * math.pi, abs=1e-12)
+    assert r["yade_rot"][0] == pytest.approx(4.0 - 2 * math.pi, abs=1e-12)
+
+
+def test_yade_rot_is_expressed_in_the_frame_of_the_reference_orientation():
+    """refOri = 1 rad about x, then 0.5 rad about the global y: YADE's State.rot() reads
+    (0, 0.27015115293406988, -0.42073549240394825) (yade -n -x on 2026-12-24), i.e.
+    0.5 (cos 1, -sin 1) in the reference frame; the global rotation vector's y is 0.5."""
+    q0 = _q_axis((1, 0, 0), 1.0)
+    q = wm._qmul(_q_axis((0, 1, 0), 0.5), q0)
+    r = wm.omega_readings([0.5], q0, q)
+    assert r["yade_rot"][0] == pytest.approx(0.27015115293406988, abs=1e-12)
+    assert r["rotvec"][0] == pytest.approx(0.5, abs=1e-12)

@@ -230,6 +230,18 @@ def set_contact(s, **changes) -> None:
         _contact_tables(s)
 
 
+def set_sphere_orientation(s, on: bool) -> None:
+    """Integrate (``True``) or not the orientation quaternion ``B.q`` of spherical bodies
+    from the next step on, e.g. to measure the orientation readings of the rotation
+    (dem.wall_measures.OMEGA_READINGS) when shearing a stored specimen.  Nothing in the
+    contact laws, walls or the other measures reads q, so the motion is unchanged."""
+    if not isinstance(on, (bool, np.bool_)):
+        raise ValueError(f"sphere_orientation = {on!r} must be True or False")
+    s.sphere_orientation = bool(on)
+    if s._ready:
+        s.S = s.S._replace(sphere_q=bool(on))
+
+
 def set_material(s, material: int, **changes) -> None:
     """Change material properties between runs (e.g. the reduced friction of specimen
     preparation): ``set_material(g, friction_deg=5.0, rolling=False)``.  Contact

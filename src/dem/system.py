@@ -92,9 +92,6 @@ class System:
         if not 1 <= self.threads <= numba.config.NUMBA_NUM_THREADS:
             raise ValueError(f"threads = {threads} must be in 1..{numba.config.NUMBA_NUM_THREADS}")
         self.domain = None if domain is None else np.asarray(domain, float).reshape(2, 3)
-        if not isinstance(sphere_orientation, (bool, np.bool_)):
-            raise ValueError(f"sphere_orientation = {sphere_orientation!r} must be True or False")
-        self.sphere_orientation = bool(sphere_orientation)
         self.materials: list[Material] = []
         self.walls: list[Wall] = []
         self.time = 0.0
@@ -107,6 +104,7 @@ class System:
         self._keep = None  # runtime state kept while particles are added to a finalized system
         self._templates = {}  # clump templates in their principal frame, by shape
         self._ready = False  # runtime arrays up to date (builder.finalize)
+        builder.set_sphere_orientation(self, sphere_orientation)
 
     n_bodies = property(builder.n_bodies)
     n_members = property(builder.n_members)
@@ -124,7 +122,7 @@ class System:
 #: method's documentation (``help(System.add_spheres)``).
 METHODS = {
     builder: ("add_material", "add_spheres", "add_bodies", "add_clumps", "add_wall", "wall_id",
-              "set_material", "set_contact", "set_kinematic", "set_velocities", "scale_particles", "finalize"),
+              "set_material", "set_contact", "set_sphere_orientation", "set_kinematic", "set_velocities", "scale_particles", "finalize"),
     engine: ("run", "set_time_step", "critical_time_step", "set_damping", "kinetic_energy",
              "elastic_energy", "contacts", "unbalanced_force"),
     servo: ("set_wall_velocity", "set_servo", "move_wall", "wall_displacement", "wall_force",

@@ -19,7 +19,8 @@ from .measure import min_image, wall_contact_window
 __all__ = ["C_AVERAGES", "C_MOMENTS", "C_LEVERS", "C_DEFAULT", "c_variant_names",
            "moment_readings", "combine_readings", "ShearZone", "shear_zone",
            "ATTACH_GAP_D50", "SLIDING_B", "SLIP_RESOLVABLE_D50", "resolvable_A", "slides",
-           "zone_state", "mechanical_coordination"]
+           "zone_state", "mechanical_coordination", "OMEGA_READINGS", "OMEGA_DEFAULT",
+           "omega_readings"]
 
 #: the readings of "the moments were evaluated by multiplying the tangential and normal
 #: contact forces by their distance from the gravity centres" (P section 4.2):
@@ -179,6 +180,53 @@ def resolvable_A(omega: float, slip: float, d50: float) -> float | None:
     if not (math.isfinite(slip) and math.isfinite(omega)) or slip < SLIP_RESOLVABLE_D50 * d50:
         return None
     return omega * d50 / slip
+
+
+#: the readings of the grain rotation omega in A = omega d50/u (P Table 3, Figs 14, 16-17):
+#: accumulated: theta_y, the integral of the spin w_y since the start of shearing (any size);
+#: rotvec: the y-component of the rotation vector of the net rotation since the start of
+#:   shearing, in the global frame (|omega| <= pi: what an orientation, not a history, gives);
+#: yade_rot: YADE's ``State.rot()[1]`` with ``refOri`` set at the start of shearing, the
+#:   rotation vector of refOri^-1 ori, i.e. the net rotation in the frame of the grain's
+#:   orientation at the start (|omega| <= pi); the paper's code is YADE (P section 2)
+OMEGA_READINGS = ("accumulated", "rotvec", "yade_rot")
+#: the reading written as omega, A and the profiles (docs/measurements.md)
+OMEGA_DEFAULT = "accumulated"
+
+
+def _rotvec_y(q) -> np.ndarray:
+    """y-component [rad] of the rotation vectors (axis times angle in [0, pi]) of unit
+    quaternions q (N, 4), (w, x, y, z)."""
+    q = np.asarray(q, float)
+    q = np.where(q[:, :1] < 0.0, -q, q)            # the same rotation, angle in [0, pi]
+    s = np.linalg.norm(q[:, 1:], axis=1)
+    angle = 2.0 * np.arctan2(s, q[:, 0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(s > 0.0, angle / np.where(s > 0.0, s, 1.0), 2.0)
+    return scale * q[:, 2]
+
+
+def _qmul(a, b) -> np.ndarray:
+    """Hamilton products a b of quaternion arrays (N, 4)."""
+    aw, ax, ay, az = a.T
+    bw, bx, by, bz = b.T
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw], axis=1)
+
+
+def omega_readings(theta_y, q0, q) -> dict:
+    """The grains' rotation omega [rad, clockwise + in the front view] in every reading of
+    :data:`OMEGA_READINGS`: ``theta_y`` (N,) the accumulated rotation about +y, ``q0`` and
+    ``q`` (N, 4) the orientations (body -> global, (w, x, y, z)) at the start of shearing
+    and now.  A rotation about y alone by |theta| < pi reads the same in all three."""
+    q0 = np.asarray(q0, float)
+    q = np.asarray(q, float)
+    c0 = q0 * np.array([1.0, -1.0, -1.0, -1.0])
+    return {"accumulated": np.asarray(theta_y, float),
+            "rotvec": _rotvec_y(_qmul(q, c0)),
+            "yade_rot": _rotvec_y(_qmul(c0, q))}
 
 
 def mechanical_coordination(contacts_per_grain) -> float:

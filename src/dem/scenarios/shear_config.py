@@ -58,6 +58,7 @@ class ShearBoxConfig(GrainConfig):
     lateral_friction_deg: float = param(-1.0, ge=-1.0, lt=90.0, unit="deg")  #: box lateral walls; -1: wall friction
     rolling_at_walls: bool = param(True)  #: spheres: contact moments at wall contacts too
     facet_double_edge: bool = param(False)  #: YADE's facet convention (one contact per flank: doubled at ridges); for comparison with YADE only
+    sphere_orientation: bool = param(False)  #: spheres: integrate their orientation too, so that every reading of omega (A_readings) is measured; clumps always
     top_Rn: float = param(1.0, ge=0, unit="h_g/d50")  #: roughness of the periodic top plate
     gap_d_max: float = param(1.0, ge=0, unit="d_max")  #: box mode: gap below the lateral walls above the tips
     lateral_walls: str = param("held", choices=LATERAL_WALL_MOTIONS)  #: box mode: lateral walls held at their height, or following the top plate vertically

@@ -146,11 +146,18 @@ def residual_profile(run: "ShearRun") -> dict:
     u_box = float(np.mean([x["u_box"] for x in kin]))
     om_i = float(np.mean([x["omega_interface"] for x in kin]))
     zone = wall_measures.shear_zone(z, omega, cfg.h_g, cfg.d50)
+    # every reading of omega, where every sample has them (orientations integrated)
+    om_r = {}
+    if all(x.get("omega_interface_readings") for x in kin):
+        om_r = {k: float(np.mean([x["omega_interface_readings"][k] for x in kin]))
+                for k in wall_measures.OMEGA_READINGS}
     return {"z": z, "omega": omega, "u": u, "count": mean("count"), "void_ratio": mean("void_ratio"),
             "omega_d50_over_u": measure.rotation_slip_ratio(omega, u, cfg.d50),
             "u_x": u_box, "slip_u": slip, "B": slip / u_box if u_box else float("nan"),
             "omega_interface": om_i, "A": wall_measures.resolvable_A(om_i, slip, cfg.d50),
             "A_raw": om_i * cfg.d50 / slip if slip else None, "zone": zone,
+            "omega_readings": om_r,
+            "A_readings": {k: wall_measures.resolvable_A(v, slip, cfg.d50) for k, v in om_r.items()},
             "n_interface": int(round(np.mean([x["n_interface"] for x in kin]))),
             "samples": len(kin)}
 
@@ -253,7 +260,10 @@ def _results(run: "ShearRun", h: dict, p: dict) -> dict:
         "coordination_mech_res": res_mean("coordination_mech"),
         "u_x": float(p["u_x"]), "slip_u": float(p["slip_u"]), "B": float(p["B"]),
         "omega": float(p["omega_interface"]), "A": p["A"], "A_raw": _finite(p["A_raw"]),
-        "A_slip_min_d50": wall_measures.SLIP_RESOLVABLE_D50, **means,
+        "A_slip_min_d50": wall_measures.SLIP_RESOLVABLE_D50,
+        "omega_reading": wall_measures.OMEGA_DEFAULT,
+        "omega_readings": p["omega_readings"] or None, "A_readings": p["A_readings"] or None,
+        **means,
         **_zone_results(p, cfg.d50), "residual_samples": p["samples"],
         "inertial_number_max": max_zone_inertial_number(h["step"], h["inertial_number"]),
         "inertial_number_res": res_mean("inertial_number"),

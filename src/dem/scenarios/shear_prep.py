@@ -158,7 +158,8 @@ def build_specimen(cfg: ShearBoxConfig) -> Specimen:
     s = System(period=period, gravity=GRAVITY, damping=cfg.prep_damping,
                dt_safety=cfg.dt_safety, mass_scale=cfg.density_scaling,
                threads=cfg.threads or None,
-               contact=ContactModel(facet_double_edge=cfg.facet_double_edge))
+               contact=ContactModel(facet_double_edge=cfg.facet_double_edge),
+               sphere_orientation=cfg.sphere_orientation)
     mats = _add_materials(s, cfg)
     g = _add_grains(s, cfg, rng, mats["grain"])
     walls, z_top_ref = _add_walls(s, cfg, g["z_hi"], mats)
@@ -312,5 +313,7 @@ def load_specimen(folder, cfg: ShearBoxConfig | None = None, name="specimen", me
                     threads=(cfg.threads if cfg and cfg.threads else None))
     if cfg is not None and cfg.facet_double_edge != s.contact.facet_double_edge:
         s.set_contact(facet_double_edge=cfg.facet_double_edge)  # one specimen, both conventions
+    if cfg is not None and cfg.sphere_orientation != s.sphere_orientation:
+        s.set_sphere_orientation(cfg.sphere_orientation)  # the motion is the same
     return Specimen(s, cfg or cfg0, {k: int(v) for k, v in meta["walls"].items()},
                     float(meta["grain_volume"]), meta["info"])

@@ -11,6 +11,7 @@ import glob
 import os
 import time
 
+import numpy as np
 
 from dembc_common.files import read_json
 
@@ -38,13 +39,18 @@ def run_at_state(folder, path, threads: int | None = None) -> ShearRun:
     cfg = ShearBoxConfig.from_dict(read_json(os.path.join(folder, "config.json"))["config"])
     meta = read_json(os.path.join(folder, "specimen.json"))
     walls = {k: int(v) for k, v in meta["walls"].items()}
-    disp0 = read_state(os.path.join(folder, "specimen.npz"))["WS.disp"]
+    spec = read_state(os.path.join(folder, "specimen.npz"))
+    disp0 = spec["WS.disp"]
     info = dict(meta["info"])
     # what ShearRun.start() records at the start of shearing
     info["x_wall0"] = {k: float(disp0[w, 0]) for k, w in walls.items()}
     s = System.load(path, threads=threads or cfg.threads or None)
     run = ShearRun(Specimen(s, cfg, walls, float(meta["grain_volume"]), info))
-    run.X0 = System.load_extra(path)["X0"]
+    extra = System.load_extra(path)
+    run.X0 = extra["X0"]
+    # the orientations at the start of shearing: the specimen's (states before 2026-12-24
+    # did not store them)
+    run.q0 = np.array(extra["q0"]) if "q0" in extra else np.array(spec["B.q"])
     return run
 
 

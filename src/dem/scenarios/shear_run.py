@@ -81,6 +81,7 @@ class ShearRun:
         self.state = {"next_snap": 0.0, "snap_index": 0, "residual_samples": [], "t_shear_s": 0.0}
         #: per-grain bookkeeping, checkpointed as arrays beside the engine state
         self.X0 = None          #: grain positions at the start of shearing [m]
+        self.q0 = None          #: grain orientations at the start of shearing (w, x, y, z)
         self.u_prev = None      #: (time [s], x-displacements [m]) at the previous history row
         #: k -> path of the engine state of residual sample k (None: not saved)
         self.state_path = None
@@ -89,6 +90,8 @@ class ShearRun:
 
     def checkpoint_arrays(self) -> dict:
         d = {"X0": self.X0}
+        if self.q0 is not None:
+            d["q0"] = self.q0
         if self.u_prev is not None:
             d["u_prev_time"] = np.float64(self.u_prev[0])
             d["u_prev"] = self.u_prev[1]
@@ -99,6 +102,8 @@ class ShearRun:
         ``legacy``: a checkpoint.json of before 2026-12-17 that held X0 and u_prev itself."""
         self.state = dict(state)
         self.u_prev = None
+        # checkpoints of before 2026-12-24 hold no q0: the orientation readings stay unknown
+        self.q0 = np.array(arrays["q0"]) if "q0" in arrays else None
         legacy = legacy or {}
         if "X0" in arrays:
             self.X0 = np.array(arrays["X0"])
@@ -127,6 +132,7 @@ class ShearRun:
         sp.info["time0"] = s.time
         s.mean_wall_forces(reset=True)
         self.X0 = s.B.x.copy()
+        self.q0 = s.B.q.copy()
 
     def u_x(self) -> float:
         """Shear displacement [m] of the top since the start of shearing."""
@@ -251,13 +257,25 @@ class ShearRun:
                                      Lx=cfg.length if cfg.mode == "periodic" else None)
         slip = float(np.mean(ux[gset])) if len(gset) else float("nan")
         omega = float(np.mean(om[gset])) if len(gset) else float("nan")
+        readings = {}
+        if len(gset) and self.orientation_tracked():
+            readings = {k: float(np.mean(v)) for k, v in
+                        wall_measures.omega_readings(om[gset], self.q0[gset], s.B.q[gset]).items()}
         e_vals = [c.e for c in measure.void_ratio_cells(cells, s.M.x, s.M.rad, z_wall=_saw_profile(cfg),
                                                         z_ceiling=sp.top_height(),
                                                         n_points=VOID_RATIO_POINTS)]
         return {"u_box": self.u_x(), "z": cells.z.tolist(), "omega_profile": p_om.mean.tolist(),
                 "u_profile": p_ux.mean.tolist(), "count": p_om.count.tolist(),
                 "void_ratio": np.asarray(e_vals, float).tolist(), "slip_u": slip,
-                "omega_interface": omega, "n_interface": int(len(gset))}
+                "omega_interface": omega, "n_interface": int(len(gset)),
+                "omega_interface_readings": readings}
+
+    def orientation_tracked(self) -> bool:
+        """Whether the grains' orientations are integrated (clumps always, spheres with
+        ``sphere_orientation``) and known at the start of shearing, so that every reading
+        of omega (:data:`dem.wall_measures.OMEGA_READINGS`) can be measured."""
+        s = self.sp.system
+        return self.q0 is not None and (not s.S.alias or s.S.sphere_q)
 
     def x_mid(self) -> float:
         """x [m] of the middle of the measured region (box mode: it moves with the box)."""
@@ -336,7 +354,7 @@ class ShearRun:
             smp = self.interface_sample()
             if cfg.save_residual_states and self.state_path is not None:
                 k = len(st["residual_samples"])
-                self.sp.system.save(self.state_path(k), extra={"X0": self.X0})
+                self.sp.system.save(self.state_path(k), extra=self.checkpoint_arrays())
             st["residual_samples"].append({**smp, "u_x": u, "sigma": smp["sigma"].tolist()})
 
 # ============================================================================ run folder
@@ -485,7 +503,7 @@ class _Session:
 #: (:func:`specimen_source_check`): the thread count changes round-off only
 #: fields a reshear of a stored specimen may change: the thread count (round-off only) and
 #: the wall-contact convention (the same specimen under YADE's facet convention)
-RESHEAR_MAY_DIFFER = ("threads", "facet_double_edge")
+RESHEAR_MAY_DIFFER = ("threads", "facet_double_edge", "sphere_orientation")
 
 
 def specimen_source_check(cfg: ShearBoxConfig, source) -> None:
