@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from dem import quat
 from dem import wall_measures as wm
 
 R, D50 = 2.5e-4, 5e-4
@@ -178,7 +179,7 @@ def test_yade_rot_is_expressed_in_the_frame_of_the_reference_orientation():
     (0, 0.27015115293406988, -0.42073549240394825) (yade -n -x on 2026-12-24), i.e.
     0.5 (cos 1, -sin 1) in the reference frame; the global rotation vector's y is 0.5."""
     q0 = _q_axis((1, 0, 0), 1.0)
-    q = wm._qmul(_q_axis((0, 1, 0), 0.5), q0)
+    q = quat.mul(_q_axis((0, 1, 0), 0.5), q0)
     r = wm.omega_readings([0.5], q0, q)
     assert r["yade_rot"][0] == pytest.approx(0.27015115293406988, abs=1e-12)
     assert r["rotvec"][0] == pytest.approx(0.5, abs=1e-12)

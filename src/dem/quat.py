@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["random_quaternions", "conj", "rotmat", "rotate", "angular_momentum"]
+__all__ = ["random_quaternions", "conj", "mul", "rotation_vector", "rotmat", "rotate",
+           "angular_momentum"]
 
 
 def random_quaternions(n, rng) -> np.ndarray:
@@ -20,6 +21,28 @@ def random_quaternions(n, rng) -> np.ndarray:
 def conj(q):
     """Conjugate (= inverse of a unit quaternion), arrays (N, 4)."""
     return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def mul(a, b) -> np.ndarray:
+    """Hamilton products a b of quaternion arrays (N, 4): the rotation b, then a."""
+    aw, ax, ay, az = np.asarray(a, float).T
+    bw, bx, by, bz = np.asarray(b, float).T
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw], axis=1)
+
+
+def rotation_vector(q) -> np.ndarray:
+    """Rotation vectors (N, 3) [rad], axis times angle with the angle in [0, pi], of unit
+    quaternions q (N, 4); what YADE's ``State.rot()`` returns of ``refOri^-1 ori``."""
+    q = np.asarray(q, float)
+    q = np.where(q[:, :1] < 0.0, -q, q)            # the same rotation, angle in [0, pi]
+    s = np.linalg.norm(q[:, 1:], axis=1)
+    angle = 2.0 * np.arctan2(s, q[:, 0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(s > 0.0, angle / np.where(s > 0.0, s, 1.0), 2.0)
+    return scale[:, None] * q[:, 1:]
 
 
 def rotmat(q):

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import quat
 from .measure import min_image, wall_contact_window
 
 __all__ = ["C_AVERAGES", "C_MOMENTS", "C_LEVERS", "C_DEFAULT", "c_variant_names",
@@ -194,39 +195,15 @@ OMEGA_READINGS = ("accumulated", "rotvec", "yade_rot")
 OMEGA_DEFAULT = "accumulated"
 
 
-def _rotvec_y(q) -> np.ndarray:
-    """y-component [rad] of the rotation vectors (axis times angle in [0, pi]) of unit
-    quaternions q (N, 4), (w, x, y, z)."""
-    q = np.asarray(q, float)
-    q = np.where(q[:, :1] < 0.0, -q, q)            # the same rotation, angle in [0, pi]
-    s = np.linalg.norm(q[:, 1:], axis=1)
-    angle = 2.0 * np.arctan2(s, q[:, 0])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        scale = np.where(s > 0.0, angle / np.where(s > 0.0, s, 1.0), 2.0)
-    return scale * q[:, 2]
-
-
-def _qmul(a, b) -> np.ndarray:
-    """Hamilton products a b of quaternion arrays (N, 4)."""
-    aw, ax, ay, az = a.T
-    bw, bx, by, bz = b.T
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw], axis=1)
-
-
 def omega_readings(theta_y, q0, q) -> dict:
     """The grains' rotation omega [rad, clockwise + in the front view] in every reading of
     :data:`OMEGA_READINGS`: ``theta_y`` (N,) the accumulated rotation about +y, ``q0`` and
     ``q`` (N, 4) the orientations (body -> global, (w, x, y, z)) at the start of shearing
     and now.  A rotation about y alone by |theta| < pi reads the same in all three."""
-    q0 = np.asarray(q0, float)
-    q = np.asarray(q, float)
-    c0 = q0 * np.array([1.0, -1.0, -1.0, -1.0])
+    c0 = quat.conj(np.asarray(q0, float))
     return {"accumulated": np.asarray(theta_y, float),
-            "rotvec": _rotvec_y(_qmul(q, c0)),
-            "yade_rot": _rotvec_y(_qmul(c0, q))}
+            "rotvec": quat.rotation_vector(quat.mul(q, c0))[:, 1],
+            "yade_rot": quat.rotation_vector(quat.mul(c0, q))[:, 1]}
 
 
 def mechanical_coordination(contacts_per_grain) -> float:
