@@ -18,12 +18,8 @@ import sys
 
 import numpy as np
 
+from bridge import reference as ref
 from dem import wall_measures as wm
-
-#: Table 3 of the paper: A per R_n, clumps and spheres
-TABLE3 = {"clumps": {2: 0.75, 1: 0.65, 0.75: 0.40, 0.5: 0.20, 0.25: 0.10, 0.1: 0.02, 0.01: 0.01},
-          "spheres": {0.5: 0.25, 0.25: 0.07, 0.1: 0.03, 0.01: 0.01}}
-
 
 def layer_readings(run: str, cfg: dict) -> dict | None:
     """Mean omega readings and slip of the lowest grain layer over the residual states."""
@@ -71,7 +67,7 @@ def main(argv=None) -> int:
         cfg, r = st["config"]["resolved"], st["results"]
         ar = r.get("A_readings") or {}
         lay = layer_readings(run, cfg)
-        t3 = TABLE3.get(cfg["model"], {}).get(cfg["Rn"])
+        t3 = ref.value("A", cfg["Rn"], cfg["model"])  # Table 3
         cell = " / ".join(f(ar.get(k)) for k in wm.OMEGA_READINGS)
         if lay:
             layer = " / ".join(f(lay["A"][k]) for k in wm.OMEGA_READINGS)
