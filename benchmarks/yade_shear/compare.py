@@ -88,6 +88,7 @@ class YadeState(ShearRun):
                                   info={"z_top0": z_top0}, top_height=lambda: float(z["z_top"]))
         self._u, self._x_mid = float(z["u_box"]), float(z["x_mid"])
         self.state = {}
+        self.q0 = None  # the dump holds no orientations: the omega readings are unknown
 
     def u_x(self) -> float:
         return self._u
