@@ -2,6 +2,7 @@
 import dataclasses
 import json
 import math
+import os
 import xml.etree.ElementTree as ET
 
 import meshio
@@ -166,3 +167,19 @@ def test_resolved_config_has_versions_and_date():
     assert set(rec["versions"]) >= {"dembc", "numpy", "numba", "scipy", "python"}
     assert rec["date"][:2] == "20" and rec["date"].endswith("+00:00")
     json.dumps(rec, allow_nan=False)
+
+
+def test_host_cpu_reads_model_and_code_flags(tmp_path):
+    # two processors listed: the first model name and flags line count; only the flags that
+    # change numba's generated code are kept, in _CPU_FLAGS order
+    p = tmp_path / "cpuinfo"
+    p.write_text("processor\t: 0\nmodel name\t: AMD EPYC 9B45\n"
+                 "flags\t\t: fpu sse4_2 avx2 fma avx512f avx512vl bmi2\n\n"
+                 "processor\t: 1\nmodel name\t: other\nflags\t\t: fpu\n")
+    cpu = dio.host_cpu(str(p))
+    assert cpu["model"] == "AMD EPYC 9B45"
+    assert cpu["flags"] == ["sse4_2", "avx2", "fma", "avx512f", "avx512vl"]
+    assert cpu["logical_cores"] == os.cpu_count()
+    absent = dio.host_cpu(str(tmp_path / "none"))
+    assert absent["flags"] is None
+    assert "cpu" in dio.resolved_config(None)

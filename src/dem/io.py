@@ -264,13 +264,46 @@ def _version(dist: str) -> str | None:
         return None
 
 
+#: instruction-set extensions that change numba's generated code (and so the round-off of a
+#: run): the same seed gives other bits on a CPU with another set (docs/engine.md)
+_CPU_FLAGS = ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512dq", "avx512vl")
+
+
+def host_cpu(cpuinfo: str = "/proc/cpuinfo") -> dict:
+    """The host CPU, as recorded with a run: ``{"model", "flags", "logical_cores"}``.
+
+    ``model`` is the first ``model name`` of ``cpuinfo`` (or ``platform.processor()`` where
+    the file is absent, e.g. not Linux); ``flags`` are those of ``_CPU_FLAGS`` the CPU has,
+    in that order (None where unknown).  Two runs of one seed are bit-identical only on CPUs
+    with the same flags (and the same thread count)."""
+    model, flags = None, None
+    try:
+        with open(cpuinfo, encoding="utf-8", errors="replace") as f:
+            text = f.read()
+    except OSError:
+        text = ""
+    for line in text.splitlines():
+        key, _, val = line.partition(":")
+        key = key.strip()
+        if key == "model name" and model is None:
+            model = val.strip()
+        elif key == "flags" and flags is None:
+            have = set(val.split())
+            flags = [f for f in _CPU_FLAGS if f in have]
+        if model is not None and flags is not None:
+            break
+    return {"model": model or platform.processor() or None, "flags": flags,
+            "logical_cores": os.cpu_count()}
+
+
 def resolved_config(obj: Any, **extra) -> dict:
     """JSON-able record of a run's configuration: ``{"config": to_jsonable(obj), "versions":
-    {dembc, numpy, numba, scipy, meshio, python}, "platform", "date" (UTC, ISO 8601), **extra}``.
-    Non-finite floats become None."""
+    {dembc, numpy, numba, scipy, meshio, python}, "platform", "cpu" (:func:`host_cpu`),
+    "date" (UTC, ISO 8601), **extra}``.  Non-finite floats become None."""
     versions = {d: _version(d) for d in ("dembc", "numpy", "numba", "scipy", "meshio")}
     versions["python"] = platform.python_version()
     rec = {"config": to_jsonable(obj), "versions": versions, "platform": platform.platform(),
+           "cpu": host_cpu(),
            "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
     rec.update(to_jsonable(extra))
     return rec

@@ -13,7 +13,7 @@ import numpy as np
 from dembc_common.files import atomic_write_json
 
 from .. import measure, wall_measures
-from ..io import read_history, write_mesh_vtu, write_particles_vtu, write_profiles_csv
+from ..io import host_cpu, read_history, write_mesh_vtu, write_particles_vtu, write_profiles_csv
 
 if TYPE_CHECKING:                      # pragma: no cover
     from .shear_prep import Specimen
@@ -302,7 +302,9 @@ def finish(run: "ShearRun", folder, wall_s: float, steps: int | None = None,
                 "shear_wall_clock_s": run.state["t_shear_s"], "session_wall_clock_s": wall_s,
                 "steps": int(s.step) if steps is None else steps,
                 "prep_steps": int(sp.info.get("prep_steps", 0)), "spheres": int(s.n_members),
-                "grains": int(s.n_bodies), "dt": s.dt, "threads": s.threads},
+                "grains": int(s.n_bodies), "dt": s.dt, "threads": s.threads,
+                # the same seed gives other bits on a CPU with other flags (docs/engine.md)
+                "cpu": host_cpu(), "prep_cpu": sp.info.get("prep_cpu")},
         "files": {"history": "history.csv", "profiles": "profiles.csv", "vtk": "particles.pvd"},
     }
     if remeasured is not None:

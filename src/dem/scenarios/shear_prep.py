@@ -20,6 +20,7 @@ import numpy as np
 from dembc_common.files import atomic_write_json, read_json
 
 from .. import measure
+from ..io import host_cpu
 from ..materials import ContactModel, Material
 from ..packing import random_spheres
 from ..system import System, random_quaternions
@@ -265,6 +266,7 @@ def prepare(cfg: ShearBoxConfig, log=print, fail_path=None) -> Specimen:
     sp.info.update({"e0": sp.void_ratio(), "e0_core": core_void_ratio(sp),
                     "prep_trace": trace, "prep_equilibrium": why,
                     "prep_wall_s": time.time() - t0, "prep_steps": s.step,
+                    "prep_cpu": host_cpu(),
                     "z_top0": sp.top_height()})
     e0 = sp.info["e0"]
     log(f"  specimen: {sp.info['n_grains']} grains, e0 = {e0:.4f} "
