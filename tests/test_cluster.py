@@ -32,6 +32,9 @@ from bridge.cli import main
 
 distributed = pytest.importorskip("distributed")
 
+# the DEM kernels compiled once for the whole run (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("dem_kernels_compiled")
+
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ("spheres_rn1", "spheres_rn0.5")
 SWEEP = ["sweep", "--rn", "1,0.5", "--preset", "tiny", "--threads-per-case", "1",
@@ -41,7 +44,7 @@ WAIT_S = 120.0
 
 
 @pytest.fixture(scope="module")
-def cluster():
+def cluster(dem_kernels_compiled):
     """A LocalCluster of 2 worker processes (one case at a time, 1 core each), as local:2."""
     from bridge.cluster import start_local_cluster
 
@@ -53,7 +56,7 @@ def cluster():
 
 
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory):
+def reference(tmp_path_factory, dem_kernels_compiled):
     """The local pool's sweep of the two cases (--jobs 2, one thread per case)."""
     out = tmp_path_factory.mktemp("pool") / "runs"
     assert main([*SWEEP, "-o", str(out), "--jobs", "2"]) == 0

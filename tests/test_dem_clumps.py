@@ -10,6 +10,9 @@ from dem.quat import rotmat as _rotmat
 from dem.system import System
 from dem.walls import Plane, rectangle
 
+# the DEM kernels compiled once for the whole run (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("dem_kernels_compiled")
+
 G = 9.81
 E_C = 300e6
 RHO = 2600.0

@@ -14,6 +14,9 @@ import pytest
 
 from script_loader import load_script
 
+# the DEM kernels compiled once for the whole run (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("dem_kernels_compiled")
+
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 

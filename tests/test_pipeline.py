@@ -26,6 +26,9 @@ from bridge.pipeline import (DEFAULTS, PAPER_RN, check_and_record_settings, make
                              run_pipeline)
 from test_report import write_dem_case
 
+# the DEM kernels compiled once for the whole run (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("dem_kernels_compiled")
+
 #: synthetic cases shaped like the tiny preset (box, displacement, residual window)
 TINY = dict(preset_box=(4e-3, 3e-3, 4e-3), u_max=6e-4, residual=(4e-4, 6e-4))
 

@@ -22,6 +22,9 @@ from dembc_common.files import sha256
 from test_pipeline import TINY, mtimes, never
 from test_report import write_dem_case
 
+# the DEM kernels compiled once for the whole run (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("dem_kernels_compiled")
+
 RNS = (1.0, 0.5, 0.25)
 
 

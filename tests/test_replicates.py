@@ -20,6 +20,9 @@ from bridge.replicates import ReplicatesError, aggregate, summarize
 from test_bridge_stats import make_dict, make_stats
 from test_report import write_dem_case
 
+# the DEM kernels compiled once for the whole run (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("dem_kernels_compiled")
+
 TINY = dict(preset_box=(4e-3, 3e-3, 4e-3), u_max=6e-4, residual=(4e-4, 6e-4))
 
 

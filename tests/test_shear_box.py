@@ -13,6 +13,9 @@ from dem.scenarios import shear_box as sb
 from dem.system import System
 from dem.walls import Plane, saw_tooth
 
+# the DEM kernels compiled once for the whole run (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("dem_kernels_compiled")
+
 
 @pytest.mark.parametrize("Rn", [1.0, 0.5, 0.01])
 def test_saw_tooth_geometry_tips_valleys_and_flank_angle(Rn):

@@ -4,6 +4,9 @@ import pytest
 
 from dem.scenarios import triaxial as tx
 
+# the DEM kernels compiled once for the whole run (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("dem_kernels_compiled")
+
 
 @pytest.fixture(scope="module")
 def tiny_triax(tmp_path_factory):

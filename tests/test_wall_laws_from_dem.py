@@ -25,6 +25,9 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pytest
 
+# the DEM kernels compiled once for the whole run (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("dem_kernels_compiled")
+
 RNS = (0.01, 0.25, 0.5, 1.0)
 SEED = 1
 #: b of eq 8: [1, 1.26] from the paper (module docstring)
@@ -57,7 +60,7 @@ def laws_of(folders):
 
 
 @pytest.fixture(scope="module")
-def ci_sweep(tmp_path_factory):
+def ci_sweep(tmp_path_factory, dem_kernels_compiled):
     root = tmp_path_factory.mktemp("ci_sweep")
     folders = [str(root / f"spheres_rn{rn:g}") for rn in RNS]
     # spawn: the test process has GNU OpenMP loaded (numba), which forked workers cannot use

@@ -12,6 +12,9 @@ from dem.scenarios.shear_remeasure import residual_state_files, run_at_state
 from dem.scenarios.shear_run import ShearRun
 from script_loader import load_script
 
+# the DEM kernels compiled once for the whole run (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("dem_kernels_compiled")
+
 
 def _as_yade_dump(run: ShearRun) -> dict:
     """The arrays yshear.py's dump() writes, taken from a dembc state (spheres: member =
