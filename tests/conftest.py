@@ -13,6 +13,11 @@ same kernels at the same time: about 5 CPU minutes each on the 2-core machine of
 The first worker to need them compiles them under a file lock shared by all workers; the
 others wait at the lock (while the other files, FE and bridge, go on) and then load them from
 the cache in seconds.
+
+Reports are written without their figures, as they are where matplotlib is not installed (a
+supported install: matplotlib is the ``plot`` extra), except in tests marked ``figures``
+(test_report.py and the pipeline tests that check a figure): drawing them was 60 % of the
+pipeline and report files' time (cProfile, 2026-12-24), and the figures are tested there.
 """
 from __future__ import annotations
 
@@ -51,6 +56,14 @@ def pytest_collection_modifyitems(session, config, items):
 def pytest_xdist_auto_num_workers(config):
     """``-n auto``: one worker per core, at most MAX_WORKERS."""
     return max(1, min(os.cpu_count() or 1, MAX_WORKERS))
+
+
+@pytest.fixture(autouse=True)
+def _report_figures_only_where_marked(request, monkeypatch):
+    if request.node.get_closest_marker("figures") is None:
+        from bridge.report import document
+
+        monkeypatch.setattr(document, "_have_matplotlib", lambda: False)
 
 
 @pytest.fixture(scope="session")

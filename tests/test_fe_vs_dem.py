@@ -67,6 +67,7 @@ def run(capsys, out):
     return rc, cap.out, cap.err
 
 
+@pytest.mark.figures
 def test_known_numbers_within_the_tolerances_exit_0(tmp_path, capsys):
     out = tmp_path / "out"
     dem(out, 0.5)

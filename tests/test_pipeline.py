@@ -65,6 +65,7 @@ def test_defaults_per_preset_and_the_paper_sweep():
     assert p.models == ("clumps", "spheres") and p.rns == PAPER_RN
 
 
+@pytest.mark.figures
 def test_fit_fe_report_from_run_folders_then_a_rerun_touches_nothing(tmp_path):
     out, s = synthetic(tmp_path)
     log = []

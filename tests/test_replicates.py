@@ -321,6 +321,7 @@ def test_sweep_with_seeds_aggregates_its_finished_cases(tmp_path, capsys):
     assert blob["groups"][2]["results"]["A"]["se"] is None            # one seed: no s.e.
 
 
+@pytest.mark.figures
 def test_pipeline_with_seeds_fits_the_weighted_means_and_reports_error_bars(tmp_path,
                                                                             monkeypatch):
     import matplotlib.axes
@@ -379,6 +380,7 @@ def test_pipeline_with_seeds_fits_the_weighted_means_and_reports_error_bars(tmp_
     assert {str(p): p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()} == before
 
 
+@pytest.mark.figures
 def test_report_without_replicates_draws_no_error_bars(tmp_path, monkeypatch):
     import matplotlib.axes
 

@@ -18,6 +18,9 @@ from bridge import reference
 from bridge.cli import main
 from bridge.report import collect, up_to_date, write_report
 
+# every test here draws the report's figures (tests/conftest.py)
+pytestmark = pytest.mark.figures
+
 D50 = 5e-4
 U_MAX = 7e-3
 RES = (6e-3, 7e-3)
