@@ -3,8 +3,8 @@
 The default run is split over ``-n auto`` pytest-xdist workers, whole files per worker
 (``--dist loadfile``, pyproject.toml): a file's module fixtures run once, and a file's tests
 run in their order.  :func:`pytest_xdist_auto_num_workers` picks how many, and
-:func:`pytest_collection_modifyitems` orders the files (``--no-loadscope-reorder``: xdist
-would otherwise hand them out by their number of tests, the longest file last).
+:func:`pytest_collection_modifyitems` hands the files out longest first (``FILE_ORDER``,
+with ``--no-loadscope-reorder``, which would otherwise order them by their number of tests).
 
 ``dem_kernels_compiled`` (used by every file that runs DEM steps, through ``pytestmark``)
 compiles the DEM kernels once for the whole run.  On a cold numba cache (a clean checkout, as
@@ -31,33 +31,27 @@ import pytest
 MAX_WORKERS = 4
 
 
-#: seconds per file, measured on the 2-core machine of 2026-12-24 (warm numba cache, one
-#: process, `pytest --durations=0`); files not named count as 0
-FILE_SECONDS = {
-    "test_wall_laws_from_dem.py": 213, "test_pipeline.py": 102, "test_pipeline_triax.py": 93,
-    "test_report.py": 61, "test_cluster.py": 52, "test_examples.py": 51,
-    "test_bridge_calibrate.py": 42, "test_fit_quality.py": 38, "test_shear_box.py": 38,
-    "test_dem_core.py": 31, "test_replicates.py": 24, "test_cosserat_friction.py": 15,
-    "test_cosserat_layer_plastic.py": 13, "test_dem_clumps.py": 11, "test_triaxial.py": 11,
-    "test_friction_law.py": 10, "test_cosserat_cli.py": 9, "test_fe_sand_interface.py": 7,
-    "test_yade_compare.py": 7, "test_fe_vs_dem.py": 5,
-}
-#: the file that starts first: the longest, and a DEM file, so its worker compiles the kernels
-FIRST = "test_wall_laws_from_dem.py"
+#: files in the order they are handed to the workers: the longest first, so that no long file
+#: starts last, and the FE and bridge files (no DEM) early, while the first DEM file compiles
+#: the kernels.  Measured on the 2-core machine of 2026-12-24 (seconds per file, warm cache):
+#: wall_laws_from_dem 213 (four DEM cases, two processes); report 61, bridge_calibrate 42,
+#: fit_quality 38, cosserat_* 45 in all, friction_law 10; pipeline 102, pipeline_triax 93,
+#: cluster 52, examples 51, shear_box 38, dem_core 31, replicates 24.  Files not named run after.
+FILE_ORDER = (
+    "test_wall_laws_from_dem.py",
+    "test_report.py", "test_bridge_calibrate.py", "test_fit_quality.py",
+    "test_cosserat_friction.py", "test_cosserat_layer_plastic.py", "test_friction_law.py",
+    "test_cosserat_cli.py", "test_fe_sand_interface.py", "test_fe_vs_dem.py",
+    "test_pipeline.py", "test_pipeline_triax.py", "test_cluster.py", "test_examples.py",
+    "test_shear_box.py", "test_dem_core.py", "test_replicates.py", "test_dem_clumps.py",
+    "test_triaxial.py", "test_yade_compare.py",
+)
 
 
 def pytest_collection_modifyitems(session, config, items):
-    """Files handed out in this order: FIRST; then the files without DEM steps, the longest
-    first (they keep the other workers busy while FIRST's worker compiles the kernels); then
-    the DEM files, the longest first.  A stable sort: each file's tests keep their order."""
-    dem = {item.path.name for item in items if "dem_kernels_compiled" in item.fixturenames}
-
-    def key(item):
-        name = item.path.name
-        group = 0 if name == FIRST else (2 if name in dem else 1)
-        return group, -FILE_SECONDS.get(name, 0), name
-
-    items.sort(key=key)
+    """Files in ``FILE_ORDER`` (a stable sort: each file's tests keep their order)."""
+    rank = {name: i for i, name in enumerate(FILE_ORDER)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
 
 
 def pytest_xdist_auto_num_workers(config):
