@@ -3,8 +3,9 @@
 The default run is split over ``-n auto`` pytest-xdist workers, whole files per worker
 (``--dist loadfile``, pyproject.toml): a file's module fixtures run once, and a file's tests
 run in their order.  :func:`pytest_xdist_auto_num_workers` picks how many, and
-:func:`pytest_collection_modifyitems` hands the files out longest first (``FILE_ORDER``,
-with ``--no-loadscope-reorder``, which would otherwise order them by their number of tests).
+:func:`pytest_collection_modifyitems` hands the files out in ``FILE_ORDER``
+(``--no-loadscope-reorder``: xdist would otherwise hand them out by their number of tests,
+the 213 s file last).
 
 ``dem_kernels_compiled`` (used by every file that runs DEM steps, through ``pytestmark``)
 compiles the DEM kernels once for the whole run.  On a cold numba cache (a clean checkout, as
@@ -70,38 +71,18 @@ def _report_figures_only_where_marked(request, monkeypatch):
 @pytest.fixture(scope="session")
 def dem_kernels_compiled(tmp_path_factory):
     """A very short tiny-preset shear case (preparation and 0.1 mm of shear) run in this
-    process, under a lock shared by the xdist workers: it calls every kernel a shear,
-    triaxial or sweep case calls, so numba's cache holds them all afterwards (kernels are
-    typed by array dtypes and layouts only: spheres, clumps and every preset reuse the same
-    compiled code)."""
+    process, under a lock shared by the xdist workers: it runs the step loop's kernels and the
+    list builds, so numba's cache holds them afterwards (kernels are typed by array dtypes
+    and layouts only: a later clumps case of the same run compiled nothing more, measured
+    with numba's compile events)."""
+    from bridge.cluster import _case_lock      # the project's blocking flock (a case's run.log)
     from dem.scenarios.shear_box import make_config, run_shear
 
     # the parent of this worker's base temp folder is shared by all workers of the run
     shared = tmp_path_factory.getbasetemp().parent
     cfg = make_config("tiny", 1.0, "spheres",
                       {"threads": 1, "u_max": 1e-4, "residual": (5e-5, 1e-4)})
-    with _locked(shared / "dem_kernels.lock"):
+    with _case_lock(str(shared / "dem_kernels.lock")):
         run_shear(cfg, str(tmp_path_factory.mktemp("compile")), progress=False,
                   log=lambda *a: None)
 
-
-class _locked:
-    """An exclusive ``flock`` on ``path`` (no lock where fcntl is missing: each process
-    then compiles on its own, as without this fixture)."""
-
-    def __init__(self, path):
-        self.path = path
-
-    def __enter__(self):
-        try:
-            import fcntl
-        except ImportError:
-            self.f = None
-            return self
-        self.f = open(self.path, "a")
-        fcntl.flock(self.f, fcntl.LOCK_EX)
-        return self
-
-    def __exit__(self, *exc):
-        if self.f is not None:
-            self.f.close()  # closing releases the lock
