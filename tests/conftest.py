@@ -17,7 +17,7 @@ the cache in seconds.
 
 Reports are written without their figures, as they are where matplotlib is not installed (a
 supported install: matplotlib is the ``plot`` extra), except in tests marked ``figures``
-(test_report.py and the pipeline tests that check a figure): under cProfile, drawing took
+(the report and pipeline tests that check a figure): under cProfile, drawing took
 321 of the 505 s of the pipeline and report files (2026-12-24), and the figures are tested
 where marked.
 """

@@ -202,6 +202,24 @@ def test_element_test_elastic_and_held_lateral_stress():
     assert np.max(np.abs(hp.sigma3 / 1e5 - 1)) < 1e-9
 
 
+def test_element_test_that_cannot_follow_the_path_raises_naming_the_strain():
+    """Softening from 80 to 10 deg within gamma_p = 1e-3 (a snap-back: no increment of e_yy
+    holds the lateral stress): ElementTestError naming the eps1 reached, past the initial
+    yield at phi0 = 79 deg (not a NaN history).  The eps1 values are those of the Python loop
+    the compiled one replaced (checked equal, 2026-12-25)."""
+    from bridge.calibrate import ElementTestError
+
+    m = dataclasses.replace(Material.S0(), phi0_deg=79.0, phip_deg=80.0, phir_deg=10.0,
+                            phicv_deg=10.0, gamma_p=1e-4, gamma_r=1e-3)
+    hard = dataclasses.replace(m, phir_deg=80.0, phicv_deg=80.0)       # no softening
+    for mode, at in (("triaxial", "0.005297"), ("plane_strain", "0.01141")):
+        with pytest.raises(ElementTestError, match=rf"failed at eps1 = {at} \(64 sub-steps\)"):
+            element_test(m, 1e5, 0.2, mode=mode)
+        h = element_test(hard, 1e5, 0.02, mode=mode)
+        k = int(np.argmax(h.extra["gamma_p"] > 0))      # the step in which yield begins
+        assert h.eps1[k - 1] < float(at)                # the failure is not in the elastic range
+
+
 @pytest.mark.parametrize("phi, psi", [(30.0, 0.0), (50.0, 10.0), (70.0, 40.0)])
 def test_dp_cone_in_triaxial_compression(phi, psi):
     """Perfect DP in the element test: sin phi_tx = 3 s/(2 sqrt 3 + s), same map for psi."""

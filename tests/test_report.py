@@ -18,8 +18,8 @@ from bridge import reference
 from bridge.cli import main
 from bridge.report import collect, up_to_date, write_report
 
-# every test here draws the report's figures (tests/conftest.py)
-pytestmark = pytest.mark.figures
+# the tests that check a figure draw them (marked ``figures``); the others write the report as
+# without matplotlib (tests/conftest.py): drawing was 60 % of this file's time
 
 D50 = 5e-4
 U_MAX = 7e-3
@@ -248,6 +248,7 @@ def test_laws_table_reads_the_laws_file_and_the_papers_spheres_values(tmp_path):
     assert "Laws spheres: fitted from 4 run(s)" in md
 
 
+@pytest.mark.figures
 def test_missing_pieces_are_listed_not_fatal(tmp_path):
     out = make_out(tmp_path, models=("spheres",), rns=(0.5, 0.1), fe=False)
     # the settings asked for clumps too; one clumps case failed, one never started
@@ -271,6 +272,7 @@ def test_missing_pieces_are_listed_not_fatal(tmp_path):
     assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
 
 
+@pytest.mark.figures
 def test_up_to_date_follows_the_inputs(tmp_path):
     out = make_out(tmp_path)
     assert not up_to_date(out)
@@ -321,6 +323,8 @@ def test_no_minus_zero_in_differences():
     assert fmt(-2e-5, "{:+.3g}") == "-2e-05"
 
 
+# figures: the real import check must run (and fail on the blocked import)
+@pytest.mark.figures
 def test_without_matplotlib_the_tables_are_still_written(tmp_path, monkeypatch):
     import builtins
 
@@ -354,6 +358,7 @@ def test_report_package_is_light_and_independent_of_the_pipeline():
     assert r.returncode == 0 and r.stdout.strip() == "[]", r.stdout + r.stderr
 
 
+@pytest.mark.figures
 def test_figures_are_written_atomically(tmp_path, monkeypatch):
     """A figure whose writing fails leaves the old PNG and no temp file."""
     import matplotlib.figure
@@ -377,6 +382,7 @@ def test_figures_are_written_atomically(tmp_path, monkeypatch):
     assert not [p.name for p in (out / "report").iterdir() if p.name.startswith(".")]
 
 
+@pytest.mark.figures
 def test_section_6_shows_fe_against_dem_per_model_and_the_fe_material(tmp_path):
     """The per-model FE-vs-DEM figure, the FE cases table (what each applied, the material),
     the checked FE-vs-DEM table and the material lines; an error.txt newer than result.json

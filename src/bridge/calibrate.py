@@ -102,80 +102,24 @@ def element_test(material, sigma_c: float, eps1_max: float = 0.2, *, mode: str =
     ``eps_v = tr e`` (dilation positive), ``sigma1 = -sigma_yy``, ``sigma3 = -sigma_xx``, and
     ``extra`` = ``sigma2 = -sigma_zz``, ``eps3 = -e_xx``, ``gamma_p``.
     """
-    from cosserat.plasticity import FAILED, return_map
+    from cosserat.element_kernel import axial_path
 
     if mode not in MODES:
         raise ValueError(f"element test mode {mode!r}: valid {', '.join(MODES)}")
     if not (math.isfinite(sigma_c) and sigma_c > 0):
         raise ValueError(f"sigma_c = {sigma_c} must be > 0 [Pa]")
     n = int(n_steps) if n_steps else max(1, math.ceil(eps1_max / max_step - STEP_ROUNDING))
-    De = np.ascontiguousarray(material.De())
-    Pi = np.ascontiguousarray(material.Pi())
-    prm = np.ascontiguousarray(material.law_params())
-    G, K, code = float(material.G), float(material.K), material.code
-    tri = mode == "triaxial"
-    sig_c = np.zeros((1, 7))
-    sig_c[0, :3] = -sigma_c
-    eps_c = np.zeros((1, 7))
-    gam_c = np.zeros(1)
-    kf = np.ones(1)
-    sig, Dt = np.empty((1, 7)), np.empty((1, 7, 7))
-    gam, flag = np.empty(1), np.zeros(1, dtype=np.int64)
-    eps = np.zeros((1, 7))
-    e1 = np.linspace(0.0, eps1_max, n + 1)
     out = np.zeros((n + 1, 7))          # eps1, eps_v, s1, s3, s2, eps3, gamma_p
-    out[0] = [0.0, 0.0, sigma_c, sigma_c, sigma_c, 0.0, 0.0]
-    tol = NEWTON_RTOL * sigma_c
-    ev, sv, gv = eps[0], sig[0], Dt[0]      # views
-    Dc = De.copy()                          # tangent of the last committed step
-
-    def step(de):
-        """One increment of e_yy from the committed state; commits and returns True on success."""
-        D = Dc
-        ev[:] = eps_c[0]
-        ev[1] += de
-        # lateral Newton on (e_xx, e_zz) [triaxial] or e_xx [plane strain]; the first pass is
-        # the predictor with the last tangent (zero lateral stress increment)
-        r0, r2 = D[0, 1] * de, D[2, 1] * de
-        for _ in range(NEWTON_MAX_ITER):
-            if tri:
-                a, b, c, d = D[0, 0], D[0, 2], D[2, 0], D[2, 2]
-                det = a * d - b * c
-                ev[0] -= (d * r0 - b * r2) / det
-                ev[2] -= (a * r2 - c * r0) / det
-            else:
-                ev[0] -= r0 / D[0, 0]
-            return_map(eps, eps_c, sig_c, gam_c, kf, De, Pi, G, K, code, prm, sig, Dt, gam, flag)
-            if flag[0] == FAILED:
-                return False
-            r0 = sv[0] + sigma_c
-            r2 = sv[2] + sigma_c if tri else 0.0
-            D = gv
-            if abs(r0) <= tol and abs(r2) <= tol:
-                Dc[:] = gv
-                sig_c[:], eps_c[:], gam_c[:] = sig, eps, gam
-                return True
-            if not (math.isfinite(r0) and math.isfinite(r2)):
-                return False
-        return False
-
-    for i in range(1, n + 1):
-        de = -(e1[i] - e1[i - 1])
-        # on failure the step is split (the state is committed sub-step by sub-step)
-        done, nsub = 0.0, 1
-        while done < 1.0 - SUBSTEP_ROUNDING:
-            part = min(1.0 / nsub, 1.0 - done)
-            if step(part * de):
-                done += part
-            elif nsub < MAX_SUBSTEPS:
-                nsub *= 2
-            else:
-                raise ElementTestError(f"the return mapping or the lateral-stress Newton failed "
-                                       f"at eps1 = {e1[i - 1] - done * de:.4g} ({MAX_SUBSTEPS} sub-steps)")
-        out[i, 0] = e1[i]
-        out[i, 1] = ev[0] + ev[1] + ev[2]
-        out[i, 2], out[i, 3], out[i, 4] = -sv[1], -sv[0], -sv[2]
-        out[i, 5], out[i, 6] = -ev[0], gam[0]
+    fail = np.zeros(1)
+    i = axial_path(np.ascontiguousarray(material.De(), dtype=float),
+                   np.ascontiguousarray(material.Pi(), dtype=float),
+                   float(material.G), float(material.K), int(material.code),
+                   np.ascontiguousarray(material.law_params(), dtype=float), float(sigma_c),
+                   np.linspace(0.0, eps1_max, n + 1), mode == "triaxial",
+                   NEWTON_RTOL * sigma_c, NEWTON_MAX_ITER, MAX_SUBSTEPS, SUBSTEP_ROUNDING, out, fail)
+    if i:
+        raise ElementTestError(f"the return mapping or the lateral-stress Newton failed "
+                               f"at eps1 = {fail[0]:.4g} ({MAX_SUBSTEPS} sub-steps)")
     return TriaxHistory(eps1=out[:, 0], eps_v=out[:, 1], sigma1=out[:, 2], sigma3=out[:, 3],
                         extra={"sigma2": out[:, 4], "eps3": out[:, 5], "gamma_p": out[:, 6]})
 
