@@ -33,7 +33,8 @@ import numpy as np
 
 from bridge.triax import TriaxRun
 from dem.triax_measures import (EPS_ELASTIC, TriaxHistory, TriaxMeasures, default_res_from,
-                                measure, mobilized_friction_deg, moving_average)
+                                measure, mobilized_friction_deg, moving_average, peak,
+                                residual_friction)
 
 MODES = ("triaxial", "plane_strain")
 DILATANCY = ("cap", "rowe")
@@ -102,7 +103,7 @@ def element_test(material, sigma_c: float, eps1_max: float = 0.2, *, mode: str =
     ``eps_v = tr e`` (dilation positive), ``sigma1 = -sigma_yy``, ``sigma3 = -sigma_xx``, and
     ``extra`` = ``sigma2 = -sigma_zz``, ``eps3 = -e_xx``, ``gamma_p``.
     """
-    from cosserat.element_kernel import axial_path
+    from cosserat.plasticity import axial_path
 
     if mode not in MODES:
         raise ValueError(f"element test mode {mode!r}: valid {', '.join(MODES)}")
@@ -295,10 +296,12 @@ def fit_curve(history: TriaxHistory, sigma_c: float, *, E: float | None = None,
         except ElementTestError:
             return bad
         ph = on.phi_deg
-        m = measure(on, window=window, res_from=res_from, eps_E=eps_E)
+        # measure()'s phi_max and phi_res (its elastic constants and dilatancy are not used)
+        phi_max = peak(eps1, ph, window)[0]
+        phi_res = residual_friction(eps1, ph, res_from)
         return np.concatenate([(ph - phi_dem) / math.sqrt(N),
-                               [key_weight * (m.phi_max_deg - dem.phi_max_deg),
-                                key_weight * (m.phi_res_deg - dem.phi_res_deg),
+                               [key_weight * (phi_max - dem.phi_max_deg),
+                                key_weight * (phi_res - dem.phi_res_deg),
                                 peak_weight * (_peak_location(eps1, ph, window) - epk_dem) / EPS_PEAK_SCALE,
                                 residual_weight * (steady_res(mat) - dem.phi_res_deg)]])
 

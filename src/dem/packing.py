@@ -5,11 +5,13 @@ Grain-size distribution of the paper: diameters uniform *by number* in
 the volume-equivalent diameter d_eq of the grain (see ``dem.clumps``).
 
 ``random_spheres`` places non-overlapping spheres by random sequential addition
-(a cell grid, numpy only), reproducibly for a given seed.
+(cell lists; the loop is :func:`dem.kernels.rsa.place_spheres`), reproducibly for a given seed.
 """
 from __future__ import annotations
 
 import numpy as np
+
+from .kernels.rsa import BOX_TOO_FULL, DOES_NOT_FIT, place_spheres
 
 
 def sample_diameters(n: int, d_min: float, d_max: float, rng) -> np.ndarray:
@@ -53,46 +55,18 @@ def random_spheres(radii, lo, hi, period=(0, 0, 0), seed=0, max_tries=200, gap=0
     origin = np.where(period > 0, 0.0, lo)
     if np.any(span <= 0):
         raise ValueError(f"empty box: lo = {lo.tolist()}, hi = {hi.tolist()}")
-    ncell = np.maximum(1, np.floor(span / h)).astype(int)
+    ncell = np.maximum(1, np.floor(span / h)).astype(np.int64)
     size = span / ncell
-    grid: dict = {}
     order = np.argsort(-radii, kind="stable")
-    for k in order:
-        r = radii[k]
-        a = np.where(period > 0, 0.0, lo + r)
-        b = np.where(period > 0, period, hi - r)
-        if np.any(b < a):
-            raise ValueError(f"sphere of radius {r:.4g} m does not fit in the box")
-        for _ in range(max_tries):
-            p = a + rng.random(3) * (b - a)
-            c = np.floor((p - origin) / size).astype(int)
-            ok = True
-            for dx in (-1, 0, 1):
-                for dy in (-1, 0, 1):
-                    for dz in (-1, 0, 1):
-                        cc = c + (dx, dy, dz)
-                        cc = np.where(period > 0, np.mod(cc, ncell), cc)
-                        for j in grid.get(tuple(cc), ()):
-                            d = pos[j] - p
-                            d = np.where(period > 0, d - period * np.round(d / np.where(period > 0, period, 1)), d)
-                            if d @ d < (r + radii[j] + gap) ** 2:
-                                ok = False
-                                break
-                        if not ok:
-                            break
-                    if not ok:
-                        break
-                if not ok:
-                    break
-            if ok:
-                pos[k] = p
-                c = np.minimum(c, ncell - 1)
-                grid.setdefault(tuple(np.where(period > 0, np.mod(c, ncell), c)), []).append(k)
-                break
-        else:
-            placed = int(np.sum(~np.isnan(pos[:, 0])))
-            raise ValueError(f"could not place sphere {placed + 1} of {n} (radius {r:.4g} m) after "
-                             f"{max_tries} tries: the box is too full for a loose random packing")
+    status = np.zeros(2, np.int64)
+    place_spheres(radii, order, lo, hi, period, origin, size, ncell, float(gap), int(max_tries),
+                  rng, pos, status)
+    if status[0] == DOES_NOT_FIT:
+        raise ValueError(f"sphere of radius {radii[order[status[1]]]:.4g} m does not fit in the box")
+    if status[0] == BOX_TOO_FULL:
+        r = radii[order[status[1]]]
+        raise ValueError(f"could not place sphere {status[1] + 1} of {n} (radius {r:.4g} m) after "
+                         f"{max_tries} tries: the box is too full for a loose random packing")
     return pos
 
 
