@@ -428,7 +428,8 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, inv_m, inv_I, bflag, bfirst, bt
         s = scratch[c]
         slot = slots[c, 0]
         nbat = 0
-        for b_ in range(c * nbody // nchunk, (c + 1) * nbody // nchunk):
+        last = (c + 1) * nbody // nchunk - 1
+        for b_ in range(c * nbody // nchunk, last + 1):
             b = nonneg(b_)
             Fx = 0.0
             Fy = 0.0
@@ -473,16 +474,15 @@ def integrate_bodies(bx, bv, bq, bw, bL, bm, bI, inv_m, inv_I, bflag, bfirst, bt
                 s[_g(_I3, nbat)] = bI[b, 2]
                 slot[nbat] = b_
                 nbat += 1
-                if nbat == BODY_BATCH:
-                    _flush_clumps(nbat, s, slot, dt, isc, bx, bv, bq, bw, bL, bflag, btheta,
-                                  bfirst, mx, mlev, mpb, mx0, mv, mw, period, bdisp2)
-                    nbat = 0
             else:
                 wx, wy, wz, qw, qx, qy, qz = _rotate_sphere(bw, bq, inv_I[b], b, Tx, Ty, Tz,
                                                             kinematic, dt, damping, sphere_q)
                 _store_rotation(bw, bq, btheta, b, wx, wy, wz, qw, qx, qy, qz, dt)
                 _place_members(b, bx, bv, flag, qw, qx, qy, qz, wx, wy, wz, bfirst, mx, mlev,
                                mpb, mx0, mv, mw, period, bdisp2)
-        if nbat > 0:
-            _flush_clumps(nbat, s, slot, dt, isc, bx, bv, bq, bw, bL, bflag, btheta,
-                          bfirst, mx, mlev, mpb, mx0, mv, mw, period, bdisp2)
+            # a full batch, or the chunk's last body: one call site (each inlined copy of
+            # _flush_clumps cost compile time; the writes are in the same order as before)
+            if nbat == BODY_BATCH or (nbat > 0 and b_ == last):
+                _flush_clumps(nbat, s, slot, dt, isc, bx, bv, bq, bw, bL, bflag, btheta,
+                              bfirst, mx, mlev, mpb, mx0, mv, mw, period, bdisp2)
+                nbat = 0
