@@ -20,6 +20,7 @@ bits.
 """
 import math
 
+import numpy as np
 from numba import njit, prange
 
 from . import JIT, JIT_PAR
@@ -307,7 +308,9 @@ def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
     for c in prange(nchunk):
         b = scratch[c]
         slot = slots[c]
-        nb = 0
+        # np.int64(0), not 0: a literal 0 reaching the call after the loop made numba
+        # compile _law and _roll_law a second time, for Literal[int](0) (docs/engine.md)
+        nb = np.int64(0)
         cur = -1
         fix = 0.0
         fiy = 0.0
@@ -403,7 +406,7 @@ def pair_forces(chunk_rows, row_start, pj, state, fs, pn, mr,
                     cur, fix, fiy, fiz, tix, tiy, tiz = _run_batch(
                         nb, b, slot, c, dt, stiff_mode, kn_c, ks_c, reproject, state, fs, pn,
                         mr, has_roll, f_buf, t_buf, cur, fix, fiy, fiz, tix, tiy, tiz)
-                    nb = 0
+                    nb = np.int64(0)
         if nb > 0:
             cur, fix, fiy, fiz, tix, tiy, tiz = _run_batch(
                 nb, b, slot, c, dt, stiff_mode, kn_c, ks_c, reproject, state, fs, pn,

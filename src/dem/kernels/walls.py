@@ -180,13 +180,14 @@ def wall_candidates(x, rad, period, skin, pl_p0, pl_n, pl_wall, tr_v, tr_wall,
     count = np.zeros(n, dtype=np.int64)
     start = np.zeros(n + 1, dtype=np.int64)
     dummy = np.zeros(1, dtype=np.int64)
+    # np.bool_, not a literal: numba compiled _cand_pass once per literal (docs/engine.md)
     _cand_pass(x, rad, period, skin, pl_p0, pl_n, pl_wall, tr_v, tr_wall, tg_origin, tg_size,
-               tg_n, tg_off, tg_cstart, tg_tri, w_disp, count, start, dummy, False)
+               tg_n, tg_off, tg_cstart, tg_tri, w_disp, count, start, dummy, np.bool_(False))
     for k in range(n):
         start[k + 1] = start[k] + count[k]
     feat_all = np.empty(start[n], dtype=np.int64)
     _cand_pass(x, rad, period, skin, pl_p0, pl_n, pl_wall, tr_v, tr_wall, tg_origin, tg_size,
-               tg_n, tg_off, tg_cstart, tg_tri, w_disp, count, start, feat_all, True)
+               tg_n, tg_off, tg_cstart, tg_tri, w_disp, count, start, feat_all, np.bool_(True))
     m = 0
     for k in range(n):
         if count[k] > 0:
