@@ -361,19 +361,13 @@ def simple_shear_point(material: Material, sigma_n: float, gamma_max: float, dga
     Starts from ``sig0`` (default: the geostatic stress of ``material``).  Returns arrays
     ``gamma, tau (= sigma_xy), eps_v (= e_yy, dilation +), omega, gamma_p``.
     """
-    from .plasticity import return_map
+    from .plasticity import point_state, return_map
 
     De = np.ascontiguousarray(material.De())
     Pi = np.ascontiguousarray(material.Pi())
     prm = np.ascontiguousarray(material.law_params())
-    sig_c = np.array([material.initial_stress(sigma_n) if sig0 is None else sig0], float)
-    eps_c = np.zeros((1, 7))
-    gam_c = np.zeros(1)
-    kf = np.ones(1)
-    sig = np.empty((1, 7))
-    Dt = np.empty((1, 7, 7))
-    gam = np.empty(1)
-    flag = np.zeros(1, dtype=np.int64)
+    eps_c, sig_c, gam_c, kf, sig, Dt, gam, flag = point_state(np.asarray(
+        material.initial_stress(sigma_n) if sig0 is None else sig0, float).reshape(7))
     n = int(round(gamma_max / dgamma))
     out = {k: np.zeros(n + 1) for k in ("gamma", "tau", "eps_v", "omega", "gamma_p")}
     out["tau"][0] = sig_c[0, 3]

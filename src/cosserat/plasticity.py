@@ -211,6 +211,18 @@ def return_map(eps, eps_n, sig_n, gam_n, kfac, De, Pi, G, K, code, prm, sig, Dt,
 # the calibrate, pipeline and examples test files under cProfile (2026-12-25); compiled 0.9 ms,
 # with the same arithmetic in the same order (bit-identical histories).
 @numba.njit(**JIT)
+def point_state(sig0):
+    """The arrays of a one-point :func:`return_map`: the committed state (``eps_c`` = 0,
+    ``sig_c`` = ``sig0`` (7,), ``gam_c`` = 0), ``kfac`` = 1 and the outputs ``sig``, ``Dt``,
+    ``gam``, ``flag`` (the element test here and :func:`cosserat.material.simple_shear_point`)."""
+    sig_c = np.empty((1, 7))
+    for j in range(7):
+        sig_c[0, j] = sig0[j]
+    return (np.zeros((1, 7)), sig_c, np.zeros(1), np.ones(1), np.empty((1, 7)),
+            np.empty((1, 7, 7)), np.empty(1), np.zeros(1, dtype=np.int64))
+
+
+@numba.njit(**JIT)
 def _axial_step(de, tri, sigma_c, tol, max_iter, eps, eps_c, sig_c, gam_c, kf, De, Pi, G, K,
                 code, prm, sig, Dt, gam, flag, Dc):
     """One increment ``de`` of e_yy from the committed state (eps_c, sig_c, gam_c, Dc: the
@@ -261,16 +273,10 @@ def axial_path(De, Pi, G, K, code, prm, sigma_c, e1, tri, tol, max_iter, max_sub
     eps3 = -e_xx, gamma_p), compression positive except eps_v (dilation positive).  Returns
     0, or the row i whose increment failed with ``max_sub`` pieces (``fail[0]``: the eps1
     reached; rows from i on are not written)."""
-    sig_c = np.zeros((1, 7))
+    sig0 = np.zeros(7)
     for j in range(3):
-        sig_c[0, j] = -sigma_c
-    eps_c = np.zeros((1, 7))
-    gam_c = np.zeros(1)
-    kf = np.ones(1)
-    sig = np.empty((1, 7))
-    Dt = np.empty((1, 7, 7))
-    gam = np.empty(1)
-    flag = np.zeros(1, dtype=np.int64)
+        sig0[j] = -sigma_c
+    eps_c, sig_c, gam_c, kf, sig, Dt, gam, flag = point_state(sig0)
     eps = np.zeros((1, 7))
     Dc = De.copy()
     out[0, 0] = 0.0
