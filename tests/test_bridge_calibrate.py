@@ -203,9 +203,9 @@ def test_element_test_elastic_and_held_lateral_stress():
 
 
 def test_element_test_that_cannot_follow_the_path_raises_naming_the_strain():
-    """Softening from 80 to 10 deg within gamma_p = 1e-3 (a snap-back: no increment of e_yy
-    holds the lateral stress): ElementTestError naming the eps1 reached, past the initial
-    yield at phi0 = 79 deg (not a NaN history).  The eps1 values are those of the Python loop
+    """Peak 80 deg at gamma_p = 1e-4, softening to 10 deg within gamma_r = 1e-3 (a snap-back:
+    no increment of e_yy holds the lateral stress): ElementTestError naming the eps1 reached,
+    not in the elastic range before yield at phi0 = 79 deg (not a NaN history).  The eps1 values are those of the Python loop
     the compiled one replaced (checked equal, 2026-12-25)."""
     from bridge.calibrate import ElementTestError
 

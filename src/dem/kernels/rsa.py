@@ -23,8 +23,9 @@ def place_spheres(radii, order, lo, hi, period, origin, size, ncell, gap, max_tr
                   status):
     """Place the spheres ``order[0], order[1], ...`` (radii [m]) one by one in the box: a try
     is ``a + U(0, 1)^3 (b - a)`` (``[a, b]`` = [0, period) on periodic axes, [lo + r, hi - r]
-    elsewhere), accepted when it overlaps no placed sphere by more than ``-gap``
-    (minimum-image distances on periodic axes); ``max_tries`` tries per sphere.
+    elsewhere), accepted when its surface is at least ``gap`` from every placed sphere's
+    (centre distance >= r_i + r_j + gap, minimum image on periodic axes); ``max_tries`` tries
+    per sphere.
 
     Writes ``pos[k]`` (N, 3) of every sphere placed.  ``status`` (2,) int64: (PLACED, n) or
     (DOES_NOT_FIT | BOX_TOO_FULL, t), t the index into ``order`` of the sphere that failed.
