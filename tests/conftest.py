@@ -75,14 +75,14 @@ def dem_kernels_compiled(tmp_path_factory):
     list builds, so numba's cache holds them afterwards (kernels are typed by array dtypes
     and layouts only: a later clumps case of the same run compiled nothing more, measured
     with numba's compile events)."""
-    from bridge.cluster import _case_lock      # the project's blocking flock (a case's run.log)
+    from dembc_common.locks import file_lock
     from dem.scenarios.shear_box import make_config, run_shear
 
     # the parent of this worker's base temp folder is shared by all workers of the run
     shared = tmp_path_factory.getbasetemp().parent
     cfg = make_config("tiny", 1.0, "spheres",
                       {"threads": 1, "u_max": 1e-4, "residual": (5e-5, 1e-4)})
-    with _case_lock(str(shared / "dem_kernels.lock")):
+    with file_lock(shared / "dem_kernels.lock"):
         run_shear(cfg, str(tmp_path_factory.mktemp("compile")), progress=False,
                   log=lambda *a: None)
 

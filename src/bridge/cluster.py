@@ -47,6 +47,8 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 
+from dembc_common.locks import file_lock
+
 from .cases import (PROGRESS_EVERY, Case, CaseResult, Progress, case_threads,
                     numba_pool_at_least, run_case, run_cases)
 
@@ -442,7 +444,8 @@ def case_task(case: Case, attempt: int, topic: str) -> dict:
                          f"{w.address} has {have} core(s)"}
     numba_pool_at_least(have)          # once per worker process: numba fixes it at import
     os.makedirs(case.folder, exist_ok=True)
-    with _case_lock(os.path.join(case.folder, "run.log")) as logf:
+    # a second attempt at the case waits until the first one's process has stopped
+    with file_lock(os.path.join(case.folder, "run.log")) as logf:
         ev = {"folder": case.folder, "key": w.get_current_task(), "worker": w.address,
               "host": socket.gethostname(), "pid": os.getpid(), "attempt": attempt,
               "from_step": _checkpoint_step(case.folder)}
@@ -453,20 +456,6 @@ def case_task(case: Case, attempt: int, topic: str) -> dict:
         w.log_event(topic, ev)
         _, stats, err = _run_stoppable(case, topic)
     return {"stats": _small(stats), "error": err, "elapsed_s": time.time() - t0}
-
-
-@contextmanager
-def _case_lock(path: str):
-    """``path`` (the case's run.log) opened for appending and locked exclusively: a second
-    attempt at the case waits until the first one's process has stopped."""
-    with open(path, "a") as fh:
-        try:
-            import fcntl
-
-            fcntl.flock(fh, fcntl.LOCK_EX)
-        except (ImportError, OSError):   # pragma: no cover - no flock on this file system
-            pass
-        yield fh
 
 
 def _checkpoint_step(folder: str) -> int | None:

@@ -65,6 +65,7 @@ This module imports only the standard library at import time.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -73,6 +74,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from dembc_common.files import atomic_write_json, read_json
+from dembc_common.locks import LockHeld, file_lock
 
 from . import pipeline_material as PM
 from .cases import case_name, check_case_config, parse_dem_name, parse_fe_name
@@ -280,33 +282,17 @@ def check_and_record_settings(s: Settings) -> None:
     atomic_write_json(path, new)
 
 
-class _Lock:
-    """An exclusive ``flock`` on OUT/.pipeline.lock (released when the process ends)."""
+@contextlib.contextmanager
+def _pipeline_lock(root: Path):
+    """An exclusive lock on OUT/.pipeline.lock for the whole run: a second pipeline on the
+    same folder stops at once with one line (released when the process ends)."""
+    try:
+        with file_lock(root / ".pipeline.lock", blocking=False):
+            yield
+    except LockHeld:
+        raise ValueError(f"another dembc pipeline is running on {root}; "
+                         "wait for it or use another -o folder") from None
 
-    def __init__(self, root: Path):
-        self.path = root / ".pipeline.lock"
-        self.fh = None
-
-    def __enter__(self):
-        try:
-            import fcntl
-        except ImportError:  # pragma: no cover - not POSIX
-            return self
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.fh = open(self.path, "a")
-        try:
-            fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            self.fh.close()
-            self.fh = None
-            raise ValueError(f"another dembc pipeline is running on {self.path.parent}; "
-                             "wait for it or use another -o folder") from None
-        return self
-
-    def __exit__(self, *exc):
-        if self.fh is not None:
-            self.fh.close()
-        return False
 
 # ---------------------------------------------------------------------------- driver
 @dataclass
@@ -341,7 +327,7 @@ def run_pipeline(s: Settings, log=print, dem_runner=None, triax_runner=None) -> 
     for case in triax_work(s):
         PM.check_triax_folder(case)
     s.root.mkdir(parents=True, exist_ok=True)
-    with _Lock(s.root):
+    with _pipeline_lock(s.root):
         link_dem(s)
         check_and_record_settings(s)
         triax = run_triax(s, log, triax_runner) if s.calibrates else None

@@ -5,6 +5,7 @@
 * :mod:`dembc_common.validate` — the one number validator and the typed schema that checks a
   configuration dataclass's fields by type and range before anything is written;
 * :mod:`dembc_common.tomlio`   — TOML written with ``tomli-w`` and read back before it lands;
+* :mod:`dembc_common.locks`    — exclusive file locks (``flock``), blocking or refusing at once;
 * :mod:`dembc_common.jit`      — the Numba flags of every compiled kernel;
 * :mod:`dembc_common.lazy`     — public names that import their module on first use.
 
