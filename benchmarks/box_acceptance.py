@@ -35,6 +35,9 @@ The table also shows where the top plate's load sits (``top_load_eccentricity``,
 (``sigma_zz_mid_over_sigma_n``): the load under which the measuring cell was sheared
 (docs/shear_box.md, "Where the load goes"; '–' for runs measured before 2026-12-24).
 
+``--omega-reading NAME`` judges A (its values, the slope and A > 0) in another reading of
+the wall grains' rotation, for runs that recorded it (docs/measurements.md).
+
 Exit status 0 when every check of every model holds, 1 otherwise, 2 on bad input (no such
 folder, no finished run).  The YADE side-by-side is benchmarks/yade_shear/compare.py.
 """
@@ -58,12 +61,16 @@ MIN_SEEDS = 3
 RN_ALL = (2.0, 1.0, 0.75, 0.5, 0.25, 0.1, 0.01)
 
 
-def load(root: str):
-    """(Aggregate of the finished runs, the runs, the broken ones) under ``root``."""
+def load(root: str, omega_reading: str | None = None):
+    """(Aggregate of the finished runs, the runs, the broken ones) under ``root``; with
+    ``omega_reading`` the runs' omega and A in that reading (StatsError naming a run that
+    lacks it)."""
     from bridge.replicates import aggregate, read_runs
 
     folders = [os.path.join(root, n) for n in sorted(os.listdir(root))]
     runs, bad = read_runs(f for f in folders if os.path.isdir(f))
+    if omega_reading is not None:
+        runs = [s.with_omega_reading(omega_reading) for s in runs]
     return aggregate(runs), runs, bad
 
 
@@ -280,11 +287,18 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("sweep", help="a dembc sweep output folder (box mode)")
     ap.add_argument("--json", help="write the checks here as JSON")
+    ap.add_argument("--omega-reading", metavar="NAME",
+                    help="judge A in this reading of omega (accumulated, rotvec, yade_rot; "
+                         "every run must have recorded it)")
     a = ap.parse_args(argv)
     if not os.path.isdir(a.sweep):
         print(f"box_acceptance: {a.sweep}: no such folder", file=sys.stderr)
         return 2
-    agg, runs, bad = load(a.sweep)
+    try:
+        agg, runs, bad = load(a.sweep, a.omega_reading)
+    except ValueError as exc:           # StatsError: a run without that reading
+        print(f"box_acceptance: {exc}; nothing judged", file=sys.stderr)
+        return 2
     for b in bad:
         print(f"box_acceptance: left out {b['path']}: {b['error']}", file=sys.stderr)
     if not runs:

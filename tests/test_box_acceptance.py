@@ -124,3 +124,31 @@ def test_no_reading_of_C_reproducing_the_paper_fails(tmp_path, capsys):
     assert rc == 1
     assert ("FAIL  C: some reading of the paper's m' reproduces its C(R_n): none of 1 "
             "(1 not decreasing below R_n 0.75)") in cap.out
+
+
+def test_A_judged_in_another_omega_reading(tmp_path, capsys):
+    """Runs whose accumulated A is 2 x 0.45 R_n (slope 0.9, outside the band) and whose
+    rotvec A is 0.45 R_n: the slope check fails by default and holds with --omega-reading
+    rotvec; a sweep without that reading is refused (exit 2)."""
+    def readings(rn, seed, r):
+        d50 = 0.5e-3
+        r.update(A=0.9 * rn, A_raw=0.9 * rn, omega_reading="accumulated")
+        om = {k: f * rn * r["slip_u"] / d50 for k, f in
+              (("accumulated", 0.9), ("rotvec", 0.45), ("yade_rot", 0.02))}
+        r["omega_readings"] = om
+        r["A_readings"] = {k: v * d50 / r["slip_u"] if r["slip_u"] else None
+                           for k, v in om.items()}
+
+    out = sweep(tmp_path, readings)
+    slope = lambda data: next(c for c in data["checks"]["spheres"]
+                              if c["check"].startswith("A = a R_n"))
+    rc, cap = run(capsys, out, "--json", str(out / "acc.json"))
+    got = slope(json.loads((out / "acc.json").read_text()))
+    assert rc == 1 and not got["pass"] and got["measured"].startswith("a = 0.900")
+    rc, cap = run(capsys, out, "--json", str(out / "rot.json"), "--omega-reading", "rotvec")
+    got = slope(json.loads((out / "rot.json").read_text()))
+    assert rc == 0, cap.out
+    assert got["pass"] and got["measured"].startswith("a = 0.450")
+    plain = sweep(tmp_path / "plain")
+    rc, cap = run(capsys, plain, "--omega-reading", "rotvec")
+    assert rc == 2 and "no 'rotvec' reading of omega" in cap.err

@@ -172,3 +172,36 @@ def test_console_entry_point_lists_subcommands(tmp_path):
     h = subprocess.run([sys.executable, "-m", "bridge.cli", "--help"], capture_output=True,
                        text=True, timeout=60)
     assert " fit " in h.stdout and " laws " in h.stdout
+
+
+def test_fit_with_another_omega_reading(tmp_path, capsys):
+    """--omega-reading rotvec fits A to the runs' rotvec values (here 0.5 x the default's,
+    so the slope halves exactly) and names the reading; a run without it: exit 2, nothing
+    written."""
+    from test_bridge_stats import _with_readings
+
+    files = []
+    for i, (rn, A, B, C) in enumerate(SWEEP):
+        d = _with_readings(rn, A, B, C, seed=i) if A is not None else make_dict(rn, A, B, C, seed=i)
+        p = tmp_path / "runs" / f"rn{rn:g}" / "stats.json"
+        p.parent.mkdir(parents=True)
+        p.write_text(json.dumps(d))
+        files.append(str(p))
+    fit = [str(f) for f, row in zip(files, SWEEP) if row[1] is not None]
+    acc, rot = tmp_path / "acc.json", tmp_path / "rot.json"
+    assert main(["fit", *fit, "-o", str(acc)]) == 0
+    assert main(["fit", *fit, "-o", str(rot), "--omega-reading", "rotvec"]) == 0
+    assert "omega read as 'rotvec'" in capsys.readouterr().out
+    a_acc, a_rot = Laws.read(acc).A.params["a"], Laws.read(rot).A.params["a"]
+    assert a_rot == pytest.approx(0.5 * a_acc, rel=1e-9)    # unweighted LS: linear in A
+    assert json.loads(acc.read_text())["provenance"]["omega_reading"] == "accumulated"
+    assert json.loads(rot.read_text())["provenance"]["omega_reading"] == "rotvec"
+    assert Laws.read(rot).B.params == Laws.read(acc).B.params
+    # the fully rough run (written without readings) has none: refused, nothing written
+    bad = tmp_path / "bad.json"
+    assert main(["fit", *files, "-o", str(bad), "--omega-reading", "rotvec"]) == 2
+    assert "no 'rotvec' reading of omega" in capsys.readouterr().err and not bad.exists()
+    assert main(["fit", *fit, "-o", str(bad), "--omega-reading", "spin"]) == 2
+    assert "must be one of accumulated, rotvec, yade_rot" in capsys.readouterr().err
+    assert main(["fit", "--paper", "-o", str(bad), "--omega-reading", "rotvec"]) == 2
+    assert not bad.exists()

@@ -150,3 +150,41 @@ def test_write_refuses_invalid_and_leaves_nothing(tmp_path):
     with pytest.raises(StatsError, match="config.Rn"):
         bad.write(tmp_path / "stats.json")
     assert list(tmp_path.iterdir()) == []
+
+
+def _with_readings(Rn, A, B, C, rotvec_factor=0.5, **kw) -> dict:
+    """A run that recorded every reading of omega: rotvec = factor x accumulated,
+    yade_rot = 0.1 x accumulated; A_readings as dem.scenarios.shear_output writes them."""
+    d = make_dict(Rn, A, B, C, **kw)
+    r = d["results"]
+    om = {"accumulated": r["omega"], "rotvec": rotvec_factor * r["omega"],
+          "yade_rot": 0.1 * r["omega"]}
+    r.update(omega_reading="accumulated", omega_readings=om,
+             A_readings={k: v * D50 / r["slip_u"] for k, v in om.items()}, A_raw=A)
+    return d
+
+
+def test_with_omega_reading_swaps_omega_and_A_only():
+    s = InterfaceStats.from_dict(_with_readings(0.5, 0.2, 0.35, 2.0,
+                                                errors={"A": 0.01, "B": 0.02, "omega": 0.1}))
+    assert s.omega_reading == "accumulated" and s.with_omega_reading("accumulated") is s
+    r = s.with_omega_reading("rotvec")
+    assert r.omega_reading == "rotvec"
+    assert r.results.omega == 0.5 * s.results.omega
+    assert r.results.A == pytest.approx(0.1, rel=1e-14)        # A = omega d50/u, halved
+    assert r.results.extra["A_raw"] == pytest.approx(0.1, rel=1e-14)
+    for q in ("B", "C", "slip_u", "phi_res_deg", "t_s_d50"):
+        assert r.value(q) == s.value(q)
+    # the errors of A and omega belonged to the accumulated reading
+    assert r.results.errors == {"B": 0.02}
+    assert r.with_omega_reading("accumulated").results.A == pytest.approx(0.2, rel=1e-14)
+    # the swapped run is still a valid stats.json
+    assert InterfaceStats.from_dict(r.to_dict()).results.A == r.results.A
+
+
+def test_with_omega_reading_refuses_a_run_without_it():
+    s = make_stats(0.5, 0.2, 0.35, 2.0)         # written before the readings existed
+    assert s.omega_reading == "accumulated"
+    with pytest.raises(StatsError, match="no 'rotvec' reading of omega .*only 'accumulated'"
+                                         ".*sphere_orientation=true"):
+        s.with_omega_reading("rotvec")

@@ -27,7 +27,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -38,6 +38,9 @@ SCHEMA = "dembc.interface_stats"
 SCHEMA_VERSION = 1
 
 MODELS = ("clumps", "spheres")
+#: the reading of omega of runs written before stats.json named it (``omega_reading``,
+#: 2026-12-24): the accumulated rotation, dem.wall_measures.OMEGA_DEFAULT
+LEGACY_OMEGA_READING = "accumulated"
 MODES = ("box", "periodic")
 
 
@@ -121,6 +124,36 @@ class InterfaceStats:
             return getattr(self.results, name)
         v = self.results.extra.get(name)
         return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+    @property
+    def omega_reading(self) -> str:
+        """The reading of omega behind ``omega`` and ``A`` (docs/measurements.md, "omega:
+        three readings")."""
+        return self.results.extra.get("omega_reading", LEGACY_OMEGA_READING)
+
+    def with_omega_reading(self, name: str) -> "InterfaceStats":
+        """This run with the wall grains' omega and A = omega d50/u in the reading ``name``
+        (one of its ``omega_readings``); B, C, the profiles and t_s are unchanged, and so is
+        the resolvability rule (A null where the slip is below ``A_slip_min_d50``).  The
+        standard errors of A and omega, which belong to the run's own reading, are dropped.
+        :class:`StatsError` naming the run when it has no such reading."""
+        if name == self.omega_reading:
+            return self
+        ex = self.results.extra
+        om = ex.get("omega_readings") or {}
+        if name not in om:
+            have = ", ".join(sorted(om)) if om else f"only {self.omega_reading!r}"
+            raise StatsError(
+                f"{self.label}: no {name!r} reading of omega (the run has {have}); a spheres "
+                "run records every reading only with --set sphere_orientation=true, and runs "
+                "written before 2026-12-24 only the accumulated one")
+        slip = self.results.slip_u
+        A = (ex.get("A_readings") or {}).get(name)
+        extra = {**ex, "omega_reading": name,
+                 "A_raw": om[name] * self.config.d50 / slip if slip else None}
+        errors = {k: v for k, v in self.results.errors.items() if k not in ("A", "omega")}
+        return replace(self, results=replace(self.results, omega=float(om[name]), A=A,
+                                             errors=errors, extra=extra))
 
     def err(self, name: str) -> float | None:
         """The standard error of a result (from ``<name>_err``), or None if not given."""

@@ -16,8 +16,13 @@ Each law gets a verdict, printed under the table and stored in laws.json ("usabl
 "problems"; docs/bridge.md, "Fit verdict"): not usable when R² < 0, when its form is
 rejected by AICc (an alternative on the same points more than 2 lower), with too few
 points, or (C) when c <= 0 or points with C <= 0 were left out.  A law that is not usable
-is still written, marked: dembc layer refuses it unless --allow-unusable-laws.  Exit
-status 0; with --strict 1 when any law is not usable (laws.json is written first, so the
+is still written, marked: dembc layer refuses it unless --allow-unusable-laws.
+
+--omega-reading NAME fits A with another reading of the wall grains' rotation (accumulated,
+rotvec, yade_rot; docs/measurements.md, "omega: three readings"), where every run recorded
+it; laws.json names the reading behind A in its provenance ("omega_reading").
+
+Exit status 0; with --strict 1 when any law is not usable (laws.json is written first, so the
 verdict can be read), 2 for invalid input (nothing written).
 """
 from __future__ import annotations
@@ -42,6 +47,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--rn-crit", type=float, default=0.75, metavar="RN",
                         help="fully rough threshold: R_n >= RN gives omega = u = v = 0 "
                              "(default 0.75, the paper's)")
+    parser.add_argument("--omega-reading", default=None, metavar="NAME",
+                        help="fit A with this reading of omega: accumulated, rotvec or "
+                             "yade_rot (default: the runs' own, accumulated)")
     parser.add_argument("--form", action="append", default=[], metavar="Q=FORM[:DOMAIN]",
                         help="primary form of a law, e.g. B=hill:all or C=power "
                              "(repeat or comma-separate; default: the paper's forms)")
@@ -75,6 +83,14 @@ def run(args) -> int:
         raise ValueError(f"-o {out}: is a folder; give a file name such as {out}/laws.json")
     forms = parse_forms(args.form)
     L.check_forms(forms)
+    if args.omega_reading is not None:
+        from dem.wall_measures import OMEGA_READINGS
+
+        if args.omega_reading not in OMEGA_READINGS:
+            raise ValueError(f"--omega-reading {args.omega_reading!r}: must be one of "
+                             f"{', '.join(OMEGA_READINGS)}")
+        if args.paper:
+            raise ValueError("--omega-reading applies to DEM runs, not to --paper")
 
     if args.paper:
         laws = L.fit_paper(args.rn_crit, forms)
@@ -87,10 +103,14 @@ def run(args) -> int:
             path = Path(p)
             if not path.exists():
                 raise FileNotFoundError(f"{p}: no such file or folder")
-            runs.append(InterfaceStats.read(path))
+            run = InterfaceStats.read(path)
+            runs.append(run if args.omega_reading is None
+                        else run.with_omega_reading(args.omega_reading))
         laws = L.fit_laws(runs, args.rn_crit, forms)
         points = L.points_from_stats(runs, args.rn_crit)
         title = f"{len(runs)} run(s), model {runs[0].model}"
+        if args.omega_reading is not None:
+            title += f", omega read as {args.omega_reading!r}"
         labels = [Path(s.path).parent.name or s.path for s in runs]
     print(L.fit_table(laws, points, title, labels))
     laws.write(out)                 # validated and serialised before anything is written

@@ -407,12 +407,16 @@ def fit_laws(runs: Sequence, Rn_crit: float = RN_CRIT,
     one set (:func:`points_from_stats`), then aggregated per R_n (:mod:`bridge.replicates`)
     and the laws fitted to the means, weighted by w = 1/s.e.² where every fitted point has
     an s.e. (else unweighted, said in each law's ``sigma``); the per-run ``<q>_err`` are not
-    used then.  ``provenance["replicates"]`` lists R_n, n and the seeds."""
+    used then.  ``provenance["replicates"]`` lists R_n, n and the seeds, and
+    ``provenance["omega_reading"]`` the reading of omega behind A
+    (:meth:`~bridge.stats.InterfaceStats.with_omega_reading` picks another)."""
     from ..replicates import aggregate
 
     runs = list(runs)
     pts = points_from_stats(runs, Rn_crit)
+    readings = sorted({s.omega_reading for s in runs})
     prov = {"source": "runs", "model": runs[0].model, "Rn_crit": float(Rn_crit),
+            "omega_reading": readings[0] if len(readings) == 1 else readings,
             "runs": [{"path": s.path, "Rn": s.Rn, "model": s.model, "seed": s.config.seed,
                       "schema_version": s.schema_version} for s in runs]}
     agg = aggregate(runs)             # ReplicatesError (a ValueError): same seed, other settings
