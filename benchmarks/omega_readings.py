@@ -7,6 +7,14 @@ For each RUN: A of every reading in the paper's mid-length cell (stats.json ``A_
 and in the wider lowest grain layer (z < h_g + d50, the middle half of the box) of the five
 residual states (residual_*.npz, which hold the orientations at the start of shearing):
 how many grains turned past pi and how much of the gap is their tumbling.
+
+    python benchmarks/omega_readings.py --history RUN [RUN ...]
+
+A(u_x) of the same lowest layer at every particles_*.vtu snapshot, accumulated against
+rotvec, for clumps runs: each clump's rotation is recovered from its member centres (Kabsch,
+the body-frame levers ``M.pb`` and ``extra.q0`` of residual_00.npz), checked against the
+stored orientations of the last residual state.  The paper's A "was almost the same during
+shearing" (P section 4.2, Fig. 16): a reading whose A drifts with u_x is not the paper's.
 """
 from __future__ import annotations
 
@@ -48,15 +56,101 @@ def layer_readings(run: str, cfg: dict) -> dict | None:
             "below_pi": (float(acc[small].mean()), float(om["rotvec"][small].mean()))}
 
 
+def _kabsch(P, Q):
+    """Rotations R (n, 3, 3) with Q_k ~ R P_k for centred point sets P, Q (n, k, 3)."""
+    U, _, Vt = np.linalg.svd(np.einsum("nki,nkj->nij", P, Q))
+    d = np.sign(np.linalg.det(np.einsum("nji,nkj->nik", Vt, U)))
+    D = np.zeros((len(P), 3, 3))
+    D[:, 0, 0] = D[:, 1, 1] = 1.0
+    D[:, 2, 2] = d
+    return np.einsum("nji,njk,nlk->nil", Vt, D, U)
+
+
+def _snapshots(run: str) -> list[tuple[float, str]]:
+    """(u_x [m], file) of particles.pvd, in order."""
+    import re
+
+    with open(os.path.join(run, "particles.pvd")) as fh:
+        return [(float(t), f) for t, f in
+                re.findall(r'timestep="([^"]+)"[^>]*file="([^"]+)"', fh.read())]
+
+
+def history(run: str, cfg: dict) -> dict | None:
+    """A(u_x) of the lowest grain layer (as :func:`layer_readings`) at every snapshot of a
+    clumps run in the accumulated and rotvec readings, or None (spheres, or no q0).
+    ``check``: max |R - R(q)| of the recovered rotations against the last residual state."""
+    import meshio
+    from scipy.spatial.transform import Rotation
+
+    from dem import quat
+
+    f0 = os.path.join(run, "residual_00.npz")
+    if cfg["model"] != "clumps" or not os.path.isfile(f0):
+        return None
+    r0 = np.load(f0)
+    if "extra.q0" not in r0.files:
+        return None
+    d50, hg, L, D = cfg["d50"], cfg["Rn"] * cfg["d50"], cfg["length"], cfg["width"]
+    pb, body, q0 = r0["M.pb"], r0["M.body"], r0["extra.q0"]
+    k = np.bincount(body)
+    if not np.all(k == k[0]) or np.any(np.diff(body) < 0):
+        raise ValueError(f"{run}: clumps of unequal member counts are not supported")
+    k = int(k[0])
+    lev = pb.reshape(-1, k, 3)
+    P = lev - lev.mean(axis=1, keepdims=True)
+    R0t = np.transpose(quat.rotmat(q0), (0, 2, 1))
+    rows, R = [], None
+    for u_x, name in _snapshots(run):
+        m = meshio.read(os.path.join(run, name))
+        x = np.asarray(m.points, float).reshape(-1, k, 3).copy()
+        for ax, period in ((1, D), (0, L if cfg.get("mode") == "periodic" else 0.0)):
+            if period:                      # members of one clump across a periodic face
+                x[:, :, ax] -= period * np.round((x[:, :, ax] - x[:, :1, ax]) / period)
+        R = _kabsch(P, x - x.mean(axis=1, keepdims=True))
+        centre = x.mean(axis=1) - np.einsum("nij,nj->ni", R, lev.mean(axis=1))
+        net = Rotation.from_matrix(np.einsum("nij,njk->nik", R, R0t)).as_rotvec()[:, 1]
+        theta = np.asarray(m.point_data["rotation_y"], float)[::k]
+        u = np.asarray(m.point_data["displacement"], float)[::k, 0]
+        sel = (centre[:, 2] < hg + d50) & (np.abs(centre[:, 0] - 0.5 * L) < 0.25 * L)
+        rows.append({"u_x": u_x, "grains": int(sel.sum()), "B": float(u[sel].mean() / u_x),
+                     "A": {"accumulated": float(theta[sel].mean() * d50 / u[sel].mean()),
+                           "rotvec": float(net[sel].mean() * d50 / u[sel].mean())}})
+    last = sorted(glob.glob(os.path.join(run, "residual_*.npz")))[-1]
+    check = float(np.abs(R - quat.rotmat(np.load(last)["B.q"])).max())
+    return {"rows": rows, "check": check}
+
+
+def print_history(runs) -> int:
+    for run in runs:
+        cfg = json.load(open(os.path.join(run, "stats.json")))["config"]["resolved"]
+        h = history(run, cfg)
+        if h is None:
+            print(f"{run}: no rotation history (a clumps run with residual_00.npz holding q0 "
+                  "is needed; the snapshots do not hold spheres' orientations)")
+            continue
+        print(f"{os.path.basename(os.path.normpath(run))} (R_n {cfg['Rn']:g}): recovered "
+              f"rotations against the last residual state's q: max |dR| = {h['check']:.1e}")
+        print("| u_x [mm] | layer grains | B | A accumulated | A rotvec |")
+        print("|---|---|---|---|---|")
+        for r in h["rows"]:
+            print(f"| {r['u_x'] * 1e3:.2f} | {r['grains']} | {r['B']:.3f} | "
+                  f"{r['A']['accumulated']:.3f} | {r['A']['rotvec']:.3f} |")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("runs", nargs="+", help="finished dembc shear run folders")
+    ap.add_argument("--history", action="store_true",
+                    help="A(u_x) over the snapshots, accumulated against rotvec (clumps)")
     a = ap.parse_args(argv)
     missing = [r for r in a.runs if not os.path.isfile(os.path.join(r, "stats.json"))]
     if missing:
         print(f"omega_readings: no stats.json in {', '.join(missing)} (finished dembc shear "
               "run folders are needed); nothing printed", file=sys.stderr)
         return 2
+    if a.history:
+        return print_history(a.runs)
     f = lambda x: "–" if x is None else f"{x:.3f}"
     print("| run | model | R_n | cell grains | A cell: accumulated / rotvec / yade_rot | "
           "A layer: accumulated / rotvec / yade_rot | layer grains | past pi | below pi: "

@@ -55,3 +55,63 @@ def test_a_folder_without_stats_is_refused_with_nothing_printed(tmp_path, capsys
     assert out.out == "" and "missing" in out.err
     assert bench.main([str(run)]) == 0
     assert "| 0.200 |" in capsys.readouterr().out  # Table 3, clumps at R_n 0.5
+
+
+def _clumps_history_run(tmp_path, thetas, u):
+    """Four 4-member clumps of random shape and random orientation q0 at the start of
+    shearing, turned about the global y by theta[k][g] at snapshot k (u_x = k mm); one
+    clump straddles the periodic y face.  Written as dembc writes a run: particles.pvd and
+    particles_*.vtu, residual_00.npz (levers, q0) and a last residual state."""
+    from dem import quat
+    from dem.io import write_particles_vtu, write_pvd
+
+    d50, rn, L, D = 0.5e-3, 0.5, 16e-3, 3e-3
+    rng = np.random.default_rng(3)
+    n, k = thetas.shape[1], 4
+    pb = rng.normal(0.0, 0.2 * d50, (n, k, 3))
+    pb -= pb.mean(axis=1, keepdims=True) + rng.normal(0.0, 0.05 * d50, (n, 1, 3))
+    q0 = quat.random_quaternions(n, rng)
+    X = np.column_stack([0.5 * L + np.arange(n) * d50, np.full(n, 0.5 * D),
+                         np.full(n, rn * d50 + 0.5 * d50)])
+    X[0, 1] = 0.02 * d50                           # its members cross y = 0
+    run = tmp_path / "clumps_rn0.5_seed1"
+    run.mkdir()
+    pvd = []
+    for s, th in enumerate(thetas):
+        qy = np.stack([np.cos(th / 2), 0 * th, np.sin(th / 2), 0 * th], axis=1)
+        q = quat.mul(qy, q0)                       # the net rotation about y, then q0
+        x = X[:, None, :] + np.einsum("nij,nkj->nki", quat.rotmat(q), pb)
+        x[:, :, 1] %= D                            # members wrapped into the periodic box
+        name = f"particles_{s:04d}.vtu"
+        write_particles_vtu(run / name, x.reshape(-1, 3), np.full(n * k, 0.1 * d50),
+                            {"grain_id": np.repeat(np.arange(n), k),
+                             "rotation_y": np.repeat(th, k),
+                             "displacement": np.repeat(np.column_stack(
+                                 [u[s], 0 * th, 0 * th]), k, axis=0)})
+        pvd.append((1e-3 * (s + 1), name))
+    write_pvd(run / "particles.pvd", pvd)
+    np.savez(run / "residual_00.npz", **{"M.pb": pb.reshape(-1, 3), "extra.q0": q0,
+                                         "M.body": np.repeat(np.arange(n), k)})
+    np.savez(run / "residual_01.npz", **{"B.q": q})
+    cfg = {"model": "clumps", "Rn": rn, "d50": d50, "length": L, "width": D, "mode": "box"}
+    return run, cfg
+
+
+def test_history_recovers_the_rotations_and_reads_both_readings(tmp_path):
+    """A(u_x) of the recovered rotations: accumulated = mean theta d50/u; rotvec wraps the
+    4 rad grain to 4 - 2 pi; the recovered rotations equal the stored last q to round-off."""
+    bench = load_script("benchmarks", "omega_readings")
+    thetas = np.array([[0.2, 0.4, 0.1, 0.3], [1.0, 2.0, 0.5, 4.0]])
+    u = np.array([[1e-3, 1e-3, 2e-3, 2e-3], [2e-3, 2e-3, 3e-3, 3e-3]])
+    run, cfg = _clumps_history_run(tmp_path, thetas, u)
+    h = bench.history(str(run), cfg)
+    assert h["check"] < 1e-12                      # rotations from the member centres
+    d50 = cfg["d50"]
+    for row, th, uu, ux in zip(h["rows"], thetas, u, (1e-3, 2e-3)):
+        assert row["grains"] == 4 and row["u_x"] == ux
+        assert math.isclose(row["B"], uu.mean() / ux, rel_tol=1e-12)
+        assert math.isclose(row["A"]["accumulated"], th.mean() * d50 / uu.mean(), rel_tol=1e-12)
+        wrapped = np.where(th > math.pi, th - 2 * math.pi, th)
+        assert math.isclose(row["A"]["rotvec"], wrapped.mean() * d50 / uu.mean(), rel_tol=1e-9)
+    # spheres have no rotation history in their snapshots
+    assert bench.history(str(run), {**cfg, "model": "spheres"}) is None
