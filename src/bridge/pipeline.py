@@ -286,12 +286,13 @@ def check_and_record_settings(s: Settings) -> None:
 def _pipeline_lock(root: Path):
     """An exclusive lock on OUT/.pipeline.lock for the whole run: a second pipeline on the
     same folder stops at once with one line (released when the process ends)."""
-    try:
-        with file_lock(root / ".pipeline.lock", blocking=False):
-            yield
-    except LockHeld:
-        raise ValueError(f"another dembc pipeline is running on {root}; "
-                         "wait for it or use another -o folder") from None
+    with contextlib.ExitStack() as stack:
+        try:
+            stack.enter_context(file_lock(root / ".pipeline.lock", blocking=False))
+        except LockHeld:
+            raise ValueError(f"another dembc pipeline is running on {root}; "
+                             "wait for it or use another -o folder") from None
+        yield
 
 
 # ---------------------------------------------------------------------------- driver
