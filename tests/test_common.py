@@ -111,45 +111,54 @@ def test_toml_escapes_strings_and_reads_back(tmp_path):
 
 
 _HOLD = """
-import sys, time
+import sys
 from dembc_common.locks import file_lock
 with file_lock(sys.argv[1]) as fh:
     print("held", flush=True)
-    time.sleep(float(sys.argv[2]))
+    sys.stdin.readline()               # hold until the test says so
     fh.write("holder done\\n")
 """
 
 
-def _holder(path, seconds):
-    """A second process that holds the lock on ``path`` for ``seconds`` (flock is per open
-    file, so the test's own process contends like any other run would)."""
+def _holder(path):
+    """A second process that holds the lock on ``path`` until a line arrives on its stdin
+    (flock is per open file, so the test's own process contends like any other run would;
+    no step of the test depends on timing)."""
     import subprocess
     import sys
 
-    p = subprocess.Popen([sys.executable, "-c", _HOLD, str(path), str(seconds)],
+    p = subprocess.Popen([sys.executable, "-c", _HOLD, str(path)], stdin=subprocess.PIPE,
                          stdout=subprocess.PIPE, text=True)
     assert p.stdout.readline().strip() == "held"
     return p
 
 
 def test_file_lock_waits_for_the_holder_or_refuses_at_once(tmp_path):
-    import time
+    import threading
 
     from dembc_common.locks import LockHeld, file_lock
 
     path = tmp_path / "sub" / "run.log"            # the folder is created
-    p = _holder(path, 1.0)
-    t0 = time.monotonic()
+    p = _holder(path)
+    # the holder holds until told: a LockHeld now means the call did not wait for it
     with pytest.raises(LockHeld, match="locked by another process"):
         with file_lock(path, blocking=False):
             pass
-    assert time.monotonic() - t0 < 0.5             # refused without waiting
-    with file_lock(path) as fh:                    # blocking: enters once the holder is done
-        waited = time.monotonic() - t0
-        fh.write("second\n")
-    p.wait(timeout=30)
-    # the holder slept 1 s after saying "held"; scheduling can only lengthen the wait
-    assert waited > 0.8
+    entered = threading.Event()
+
+    def second():
+        with file_lock(path) as fh:                # blocking: enters once the holder is done
+            entered.set()
+            fh.write("second\n")
+
+    t = threading.Thread(target=second)
+    t.start()
+    assert not entered.wait(0.3)                   # still waiting while the holder holds
+    p.stdin.write("release\n")
+    p.stdin.close()
+    p.wait(timeout=60)
+    t.join(timeout=60)
+    assert entered.is_set() and not t.is_alive()
     assert path.read_text() == "holder done\nsecond\n"
     with file_lock(path, blocking=False):          # released: free again at once
         pass
@@ -158,7 +167,7 @@ def test_file_lock_waits_for_the_holder_or_refuses_at_once(tmp_path):
 def test_pipeline_refuses_a_second_run_on_the_same_folder(tmp_path):
     from bridge.pipeline import _pipeline_lock
 
-    p = _holder(tmp_path / ".pipeline.lock", 5.0)
+    p = _holder(tmp_path / ".pipeline.lock")
     try:
         with pytest.raises(ValueError, match="another dembc pipeline is running on"):
             with _pipeline_lock(tmp_path):
