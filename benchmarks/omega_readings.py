@@ -29,6 +29,11 @@ import numpy as np
 from bridge import reference as ref
 from dem import wall_measures as wm
 
+def _lowest_layer(X, hg: float, d50: float, L: float):
+    """The grains of the lowest layer: centre below h_g + d50, in the middle half of the box."""
+    return (X[:, 2] < hg + d50) & (np.abs(X[:, 0] - 0.5 * L) < 0.25 * L)
+
+
 def layer_readings(run: str, cfg: dict) -> dict | None:
     """Mean omega readings and slip of the lowest grain layer over the residual states."""
     d50, hg, L = cfg["d50"], cfg["Rn"] * cfg["d50"], cfg["length"]
@@ -39,7 +44,7 @@ def layer_readings(run: str, cfg: dict) -> dict | None:
         if "extra.q0" not in d.files:
             return None
         X = d["B.x"]
-        sel = (X[:, 2] < hg + d50) & (np.abs(X[:, 0] - 0.5 * L) < 0.25 * L)
+        sel = _lowest_layer(X, hg, d50, L)
         r = wm.omega_readings(d["B.theta"][sel, 1], d["extra.q0"][sel], d["B.q"][sel])
         for k in om:
             om[k].append(r[k])
@@ -111,7 +116,7 @@ def history(run: str, cfg: dict) -> dict | None:
         net = Rotation.from_matrix(np.einsum("nij,njk->nik", R, R0t)).as_rotvec()[:, 1]
         theta = np.asarray(m.point_data["rotation_y"], float)[::k]
         u = np.asarray(m.point_data["displacement"], float)[::k, 0]
-        sel = (centre[:, 2] < hg + d50) & (np.abs(centre[:, 0] - 0.5 * L) < 0.25 * L)
+        sel = _lowest_layer(centre, hg, d50, L)
         rows.append({"u_x": u_x, "grains": int(sel.sum()), "B": float(u[sel].mean() / u_x),
                      "A": {"accumulated": float(theta[sel].mean() * d50 / u[sel].mean()),
                            "rotvec": float(net[sel].mean() * d50 / u[sel].mean())}})
