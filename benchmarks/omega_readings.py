@@ -15,6 +15,15 @@ rotvec, for clumps runs: each clump's rotation is recovered from its member cent
 the body-frame levers ``M.pb`` and ``extra.q0`` of residual_00.npz), checked against the
 stored orientations of the last residual state.  The paper's A "was almost the same during
 shearing" (P section 4.2, Fig. 16): a reading whose A drifts with u_x is not the paper's.
+
+    python benchmarks/omega_readings.py --history --yade [DIR] RUN [RUN ...]
+
+adds, beside each run's table, A(u_x) and B of the same lowest layer in YADE on the same
+specimen (DIR, default RUN/yade: the yade_snap_*.npz of benchmarks/yade_shear/yshear.py;
+accumulated reading, the one both codes integrate).  Where a YADE snapshot and a dembc one
+share u_x, the grains' own rotations are compared one by one: the least-squares slope of
+YADE's theta_y on dembc's and their correlation, over the layer's grains (both codes number
+the grains alike).
 """
 from __future__ import annotations
 
@@ -119,13 +128,35 @@ def history(run: str, cfg: dict) -> dict | None:
         sel = _lowest_layer(centre, hg, d50, L)
         rows.append({"u_x": u_x, "grains": int(sel.sum()), "B": float(u[sel].mean() / u_x),
                      "A": {"accumulated": float(theta[sel].mean() * d50 / u[sel].mean()),
-                           "rotvec": float(net[sel].mean() * d50 / u[sel].mean())}})
+                           "rotvec": float(net[sel].mean() * d50 / u[sel].mean())},
+                     "theta": theta, "layer": sel})
     last = sorted(glob.glob(os.path.join(run, "residual_*.npz")))[-1]
     check = float(np.abs(R - quat.rotmat(np.load(last)["B.q"])).max())
     return {"rows": rows, "check": check}
 
 
-def print_history(runs) -> int:
+def yade_history(folder: str, cfg: dict) -> list[dict]:
+    """A(u_x) (accumulated) and B of the lowest layer (:func:`_lowest_layer`) at every
+    yade_snap_*.npz of ``folder``, in u_x order; [] if none."""
+    d50, hg, L = cfg["d50"], cfg["Rn"] * cfg["d50"], cfg["length"]
+    rows = []
+    for f in sorted(glob.glob(os.path.join(folder, "yade_snap_[0-9][0-9][0-9].npz"))):
+        with np.load(f) as z:
+            u_x, X, u, th = float(z["u_box"]), z["X"], z["u"][:, 0], z["theta"][:, 1]
+        sel = _lowest_layer(X, hg, d50, L)
+        rows.append({"u_x": u_x, "grains": int(sel.sum()), "B": float(u[sel].mean() / u_x),
+                     "A": float(th[sel].mean() * d50 / u[sel].mean()), "theta": th})
+    return rows
+
+
+def grain_match(theta_dem, theta_yade, sel) -> tuple[float, float]:
+    """(slope, r): least squares of YADE's theta_y on dembc's through the origin, and the
+    correlation, over the grains ``sel``."""
+    a, b = theta_dem[sel], theta_yade[sel]
+    return float(a @ b / (a @ a)), float(np.corrcoef(a, b)[0, 1])
+
+
+def print_history(runs, yade: str | None = None) -> int:
     for run in runs:
         cfg = json.load(open(os.path.join(run, "stats.json")))["config"]["resolved"]
         h = history(run, cfg)
@@ -140,6 +171,21 @@ def print_history(runs) -> int:
         for r in h["rows"]:
             print(f"| {r['u_x'] * 1e3:.2f} | {r['grains']} | {r['B']:.3f} | "
                   f"{r['A']['accumulated']:.3f} | {r['A']['rotvec']:.3f} |")
+        if yade is not None:
+            folder = yade or os.path.join(run, "yade")
+            y = yade_history(folder, cfg)
+            if not y:
+                print(f"\n{folder}: no yade_snap_*.npz (run yshear.py on the exported specimen)")
+                continue
+            dem = {round(r["u_x"], 9): r for r in h["rows"]}
+            print(f"\nYADE on the same specimen ({folder}; accumulated reading):\n")
+            print("| u_x [mm] | layer grains | B | A accumulated | theta_y YADE/dembc, layer: slope, r |")
+            print("|---|---|---|---|---|")
+            for r in y:
+                d = dem.get(round(r["u_x"], 9))
+                m = ("–" if d is None or len(d["theta"]) != len(r["theta"]) else
+                     "%.3f, %.3f" % grain_match(d["theta"], r["theta"], d["layer"]))
+                print(f"| {r['u_x'] * 1e3:.2f} | {r['grains']} | {r['B']:.3f} | {r['A']:.3f} | {m} |")
     return 0
 
 
@@ -148,14 +194,24 @@ def main(argv=None) -> int:
     ap.add_argument("runs", nargs="+", help="finished dembc shear run folders")
     ap.add_argument("--history", action="store_true",
                     help="A(u_x) over the snapshots, accumulated against rotvec (clumps)")
+    ap.add_argument("--yade", nargs="?", const="", default=None, metavar="DIR",
+                    help="with --history: YADE's A(u_x) on the same specimen (DIR, default "
+                         "RUN/yade; with DIR, one RUN)")
     a = ap.parse_args(argv)
+    if a.yade is not None and not a.history:
+        print("omega_readings: --yade needs --history; nothing printed", file=sys.stderr)
+        return 2
+    if a.yade and len(a.runs) != 1:
+        print(f"omega_readings: --yade {a.yade} names one YADE folder, for one RUN "
+              f"({len(a.runs)} given); nothing printed", file=sys.stderr)
+        return 2
     missing = [r for r in a.runs if not os.path.isfile(os.path.join(r, "stats.json"))]
     if missing:
         print(f"omega_readings: no stats.json in {', '.join(missing)} (finished dembc shear "
               "run folders are needed); nothing printed", file=sys.stderr)
         return 2
     if a.history:
-        return print_history(a.runs)
+        return print_history(a.runs, yade=a.yade)
     f = lambda x: "–" if x is None else f"{x:.3f}"
     print("| run | model | R_n | cell grains | A cell: accumulated / rotvec / yade_rot | "
           "A layer: accumulated / rotvec / yade_rot | layer grains | past pi | below pi: "

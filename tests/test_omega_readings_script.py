@@ -115,3 +115,38 @@ def test_history_recovers_the_rotations_and_reads_both_readings(tmp_path):
         assert math.isclose(row["A"]["rotvec"], wrapped.mean() * d50 / uu.mean(), rel_tol=1e-9)
     # spheres have no rotation history in their snapshots
     assert bench.history(str(run), {**cfg, "model": "spheres"}) is None
+
+
+def test_yade_history_reads_the_layer_and_matches_the_grains_one_by_one(tmp_path, capsys):
+    """YADE snapshots (yshear.py's yade_snap_*.npz) read with the same lowest layer; where
+    YADE's grains turned 1.5x dembc's, the grain-by-grain slope reads 1.5 with r = 1."""
+    bench = load_script("benchmarks", "omega_readings")
+    thetas = np.array([[0.2, 0.4, 0.1, 0.3], [1.0, 2.0, 0.5, 4.0]])
+    u = np.array([[1e-3, 1e-3, 2e-3, 2e-3], [2e-3, 2e-3, 3e-3, 3e-3]])
+    run, cfg = _clumps_history_run(tmp_path, thetas, u)
+    h = bench.history(str(run), cfg)
+    yade = tmp_path / "yade"
+    yade.mkdir()
+    for s, row in enumerate(h["rows"]):
+        X = np.column_stack([0.5 * cfg["length"] + np.arange(4) * cfg["d50"], np.zeros(4),
+                             np.full(4, 0.75 * cfg["d50"])])
+        X[3, 2] = 5 * cfg["d50"]                   # above the layer: not counted
+        th = np.zeros((4, 3))
+        th[:, 1] = 1.5 * thetas[s]
+        uu = np.zeros((4, 3))
+        uu[:, 0] = u[s]
+        np.savez(yade / f"yade_snap_{s:03d}.npz", X=X, u=uu, theta=th, u_box=row["u_x"],
+                 x_mid=0.5 * cfg["length"], step=s)
+    y = bench.yade_history(str(yade), cfg)
+    assert [r["grains"] for r in y] == [3, 3]
+    for r, th, uu in zip(y, thetas, u):
+        assert math.isclose(r["A"], 1.5 * th[:3].mean() * cfg["d50"] / uu[:3].mean(), rel_tol=1e-12)
+    for r, d in zip(y, h["rows"]):
+        slope, corr = bench.grain_match(d["theta"], r["theta"], d["layer"])
+        assert math.isclose(slope, 1.5, rel_tol=1e-12) and math.isclose(corr, 1.0, rel_tol=1e-12)
+    # the script needs a stats.json for the run's configuration
+    (run / "stats.json").write_text(json.dumps({"config": {"resolved": cfg}, "results": {}}))
+    assert bench.main(["--history", "--yade", str(yade), str(run)]) == 0
+    assert "1.500, 1.000" in capsys.readouterr().out
+    assert bench.main(["--yade", str(yade), str(run)]) == 2      # --yade needs --history
+    assert bench.main(["--history", "--yade", str(yade), str(run), str(run)]) == 2

@@ -82,3 +82,51 @@ def test_the_long_window_is_the_mean_friction_of_its_rows():
     assert got["phi_bottom_long_deg"] == pytest.approx(
         np.degrees(np.arctan(0.5 * T[sel].sum() / N[sel].sum())), rel=1e-12)
     assert cmp.long_window({k: v[:3] for k, v in h.items()}, 5e-3) == {}
+
+
+@pytest.fixture(scope="module")
+def clumps_box(tmp_path_factory):
+    """A tiny box-mode clumps run (4-sphere grains: members differ from grains)."""
+    folder = tmp_path_factory.mktemp("clumps") / "box"
+    cfg = sb.make_config("tiny", Rn=1.0, model="clumps", overrides={"mode": "box", "threads": 1})
+    sb.run_shear(cfg, folder, progress=False, log=lambda *a: None)
+    return cfg, folder
+
+
+def test_a_clumps_state_in_yade_dump_format_measures_as_dembc_measures_it(clumps_box):
+    cfg, folder = clumps_box
+    meta = json.loads((folder / "specimen.json").read_text())
+    walls = {k: int(v) for k, v in meta["walls"].items()}
+    run = run_at_state(folder, residual_state_files(folder)[-1], threads=1)
+    s = run.sp.system
+    assert s.n_members == 4 * s.n_bodies
+    own = run.interface_sample()
+    dump = {**_as_yade_dump(run), "mx": s.M.x.copy(), "body": s.M.body.copy()}
+    compare = load_script("benchmarks/yade_shear", "compare")
+    yade = compare.YadeState(cfg, dump, walls, meta["info"]["z_top0"]).interface_sample()
+    # a YADE dump holds no orientations, so only the accumulated reading of omega is there
+    assert own.pop("omega_interface_readings") and not yade.pop("omega_interface_readings")
+    _same(own, yade)
+
+
+def test_export_of_a_clumps_specimen_rebuilds_each_grain_from_its_members(clumps_box, tmp_path):
+    from dem.quat import rotate
+    from dembc_common.validate import ConfigError
+
+    cfg, folder = clumps_box
+    export = load_script("benchmarks/yade_shear", "export_specimen")
+    meta = export.export(str(folder), str(tmp_path / "yade"))
+    z = np.load(tmp_path / "yade" / "yade_input.npz")
+    assert meta["model"] == "clumps" and meta["n_members"] == 4 * meta["n_grains"]
+    assert meta["shear"]["snapshot_du"] == cfg.snapshot_du
+    assert len(z["bm"]) == meta["n_grains"] and np.bincount(z["body"]).tolist() == [4] * meta["n_grains"]
+    # yshear.py builds each clump from these members: they are the grain's rigid body
+    d = z["x"] - z["bx"][z["body"]] - rotate(z["bq"][z["body"]], z["pb"])
+    d[:, 1] -= cfg.width * np.round(d[:, 1] / cfg.width)
+    assert np.abs(d).max() < 1e-9 * z["rad"].min()
+    # a member moved off its grain by 1e-6 of its radius is refused, naming the defect
+    s = run_at_state(folder, residual_state_files(folder)[-1], threads=1).sp.system
+    M = s.M._replace(x=s.M.x.copy())
+    M.x[5, 0] += 1e-6 * M.rad[5]
+    with pytest.raises(ConfigError, match="radii off its grain"):
+        export._check_members("run", s.B, M, cfg.width)

@@ -67,13 +67,16 @@ ROW_COLUMNS = ("phi_w_deg", "N", "T", "N_bottom", "T_bottom", "eps_v", "coordina
 
 class YadeState(ShearRun):
     """One YADE state (yade_state_KK.npz) measured by dembc's ShearRun: the engine is
-    replaced by the dump's arrays (grains = member spheres), the box position by the dump's
-    u_x and x_mid."""
+    replaced by the dump's arrays (the grains' X, u, theta; the member spheres' ``mx``,
+    ``rad`` and grain index ``body``, or the grains themselves in a dump without ``mx``),
+    the box position by the dump's u_x and x_mid."""
 
     def __init__(self, cfg: ShearBoxConfig, z, walls: dict, z_top0: float):
         self.cfg = cfg
         X = np.asarray(z["X"], float)
         n = len(X)
+        mx = np.asarray(z["mx"], float) if "mx" in z else X
+        body = np.asarray(z["body"], int) if "mx" in z else np.arange(n)
         cs = ContactSet(
             i=z["p_i"], j=z["p_j"], normal=z["p_normal"], overlap=z["p_overlap"],
             fn=np.einsum("pi,pi->p", z["p_force"], z["p_normal"]), force=z["p_force"],
@@ -82,7 +85,7 @@ class YadeState(ShearRun):
             w_point=z["w_point"], w_moment=z["w_moment"])
         system = SimpleNamespace(
             B=SimpleNamespace(x=X, theta=np.asarray(z["theta"], float), u=np.asarray(z["u"], float)),
-            M=SimpleNamespace(x=X, rad=np.asarray(z["rad"], float), body=np.arange(n)),
+            M=SimpleNamespace(x=mx, rad=np.asarray(z["rad"], float), body=body),
             n_bodies=n, contacts=lambda: cs)
         self.sp = SimpleNamespace(system=system, walls=walls, top=walls["top"],
                                   info={"z_top0": z_top0}, top_height=lambda: float(z["z_top"]))

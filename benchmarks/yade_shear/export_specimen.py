@@ -6,10 +6,11 @@ RUN is a dembc shear run folder (``dembc shear ... --set 'mode="box"'``) with
 specimen.npz/specimen.json (the prepared specimen, the state at the start of shearing) and
 config.json (the configuration the shear used).  OUT (default RUN/yade) receives, atomically:
 
-* ``yade_input.npz``: the spheres (centres ``x``, radii ``rad``, grain index ``body``;
-  grain centres ``bx``, half-step velocities ``bv`` and spins ``bw`` [m/s, rad/s],
-  orientations ``bq`` (w, x, y, z), masses ``bm`` [kg] and principal inertia ``bI``
-  [kg m^2], both *unscaled*), the contact histories (pairs ``p_i``, ``p_j`` with the shear
+* ``yade_input.npz``: the spheres (centres ``x``, radii ``rad``, grain index ``body``: a
+  clump's members share it; the member's lever in the grain's principal frame ``pb``;
+  grain centres of mass ``bx``, half-step velocities ``bv`` and spins ``bw`` [m/s, rad/s],
+  orientations ``bq`` (w, x, y, z; body frame to world), masses ``bm`` [kg] and principal
+  inertia ``bI`` [kg m^2], both *unscaled*), the contact histories (pairs ``p_i``, ``p_j`` with the shear
   force ``p_fs`` and rolling moment ``p_mr`` on member j [N, N m]; wall contacts ``w_member``,
   ``w_wall`` (dembc wall id), ``w_point`` [m], ``w_fs``, ``w_mr`` on the sphere) and the
   bottom saw-tooth profile ``bottom_x``, ``bottom_z`` [m] (the mesh's polyline at y = 0,
@@ -23,6 +24,8 @@ config.json (the configuration the shear used).  OUT (default RUN/yade) receives
   samples).
 
 SI units; x the shear direction, y the periodic width, z up from the groove valleys.
+Spheres with contact moments and rigid clumps (``--model clumps``: each grain's members,
+mass, principal inertia and orientation as dembc integrates them) are exported.
 Bad input: one line on stderr, exit status 2, nothing written.
 """
 from __future__ import annotations
@@ -44,6 +47,8 @@ from dem.walls import Plane
 WALLS = ("bottom", "top", "left", "right")
 #: round-off [m] when reading the saw-tooth polyline off the mesh (vertices at y = 0)
 Y_TOL = 1e-12
+#: a member's centre against its grain's centre + R(q) lever, relative to the member radius
+MEMBER_TOL = 1e-9
 
 
 def _fail(msg: str):
@@ -66,6 +71,20 @@ def _plane_x(mesh, disp) -> dict:
     return {"x": float(v[0, 0]), "z_lo": float(v[:, 2].min()), "z_hi": float(v[:, 2].max())}
 
 
+def _check_members(run: str, B, M, width: float) -> None:
+    """Each member at its grain's centre + R(q) lever (y periodic), so that YADE, which
+    rebuilds a clump from its members, gets dembc's rigid body."""
+    from dem.quat import rotate
+
+    b = np.asarray(M.body)
+    d = M.x - B.x[b] - rotate(B.q[b], M.pb)
+    d[:, 1] -= width * np.round(d[:, 1] / width)
+    err = float(np.max(np.linalg.norm(d, axis=1) / M.rad)) if len(d) else 0.0
+    if err > MEMBER_TOL:
+        _fail(f"{run}: a member lies {err:.3g} radii off its grain's frame (tolerance {MEMBER_TOL:g}); "
+              "the specimen's members and bodies disagree")
+
+
 def export(run: str, out: str) -> dict:
     """Write OUT/yade_input.npz and .json from the run folder ``run``; returns the JSON."""
     for name in ("specimen.npz", "specimen.json"):
@@ -74,9 +93,6 @@ def export(run: str, out: str) -> dict:
     cfg_path = os.path.join(run, "config.json")
     cfg = ShearBoxConfig.from_dict(read_json(cfg_path)["config"] if os.path.isfile(cfg_path)
                                    else read_json(os.path.join(run, "specimen.json"))["config"])
-    if cfg.model != "spheres":
-        _fail(f"{run}: model = {cfg.model!r}; yshear.py replicates spheres with contact moments "
-              "only (valid: a run made with --model spheres)")
     if cfg.mode != "box":
         _fail(f"{run}: mode = {cfg.mode!r}; yshear.py replicates the box mode only "
               "(valid: a run made with --set 'mode=\"box\"')")
@@ -94,10 +110,11 @@ def export(run: str, out: str) -> dict:
     wfs = cs.w_force - cs.w_fn[:, None] * cs.w_normal
     keep = np.isin(cs.w_wall, list(walls.values()))
     bx, bz = _profile(s.walls[walls["bottom"]].geometry, WS.disp[walls["bottom"]])
+    _check_members(run, B, M, cfg.width)
     os.makedirs(out, exist_ok=True)
     with atomic_output(os.path.join(out, "yade_input.npz")) as tmp:
         with open(tmp, "wb") as f:
-            np.savez(f, x=M.x, rad=M.rad, body=M.body, bx=B.x, bv=B.v, bw=B.w, bq=B.q, bm=B.m,
+            np.savez(f, x=M.x, rad=M.rad, body=M.body, pb=M.pb, bx=B.x, bv=B.v, bw=B.w, bq=B.q, bm=B.m,
                      bI=B.I, bflag=B.flag, p_i=cs.i, p_j=cs.j, p_fs=fs, p_mr=cs.moment,
                      w_member=cs.w_member[keep], w_wall=cs.w_wall[keep],
                      w_point=cs.w_point[keep], w_fs=wfs[keep], w_mr=cs.w_moment[keep],
@@ -127,7 +144,8 @@ def export(run: str, out: str) -> dict:
         "shear": {"velocity": v, "servo_gain": cfg.servo_gain,
                   "servo_vmax": cfg.servo_vmax_factor * v, "sigma_n": cfg.sigma_n,
                   "area": cfg.area, "target_force": cfg.sigma_n * cfg.area, "u_max": cfg.u_max,
-                  "history_du": cfg.history_du, "residual": list(cfg.residual),
+                  "history_du": cfg.history_du, "snapshot_du": cfg.snapshot_du,
+                  "residual": list(cfg.residual),
                   "residual_snapshots": cfg.residual_snapshots,
                   "lateral_walls": cfg.lateral_walls, "z_top0": float(sp.top_height())},
         "contacts": {"pairs": int(len(cs.i)),

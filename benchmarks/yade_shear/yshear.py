@@ -11,7 +11,9 @@
 # and rolling moments, 0: fresh contacts), KW_EVERY (steps between refreshes of the top
 # wall's contact stiffness K_w, 1), ROT_EVERY (steps between rotation increments, 500),
 # TIMING (1: seconds per engine in yade_run.json, to split C++ from Python), CKPT_EVERY_S
-# (seconds of wall time between checkpoints, 600; 0: none).  A run stopped for any reason
+# (seconds of wall time between checkpoints, 600; 0: none), SNAP_DU [m] (u_x between light
+# snapshots yade_snap_KKK.npz of the grains' centres, displacements and rotations, for A(u_x);
+# default the run's snapshot_du, 0: none).  A run stopped for any reason
 # resumes from its last checkpoint when started again with the same DIR and OUT
 # (yade_checkpoint.json names the saved simulation, written last and atomically).
 #
@@ -25,6 +27,15 @@
 #   Sphere-sphere: Ig2_Sphere_Sphere_ScGeom6D (objective velocity, avoidGranularRatcheting),
 #   as dembc.  Leapfrog with Cundall damping per component, gravity damped with the rest
 #   (dampGravity), density scaling as mass and inertia x s with gravity / s.
+# Clumps (model "clumps"): the members are spheres 0..N-1 as above, each grain a YADE Clump of
+#   its members (O.bodies.clump, ids N..N+G-1; members of one clump never interact).  YADE
+#   places the clump's centre and principal frame from its members (grid integration of
+#   the overlapping union, CLUMP_DISCRETIZATION cells per smallest radius, where dembc uses
+#   2^20 Sobol points); its mass, principal inertia, velocity and spin are then set to
+#   dembc's (the inertia tensor rotated into YADE's frame; yade_run.json records how far
+#   YADE's centre and frame lie from dembc's).  NewtonIntegrator rotates clumps with its
+#   exact aspherical scheme, as dembc's integrate_bodies; no contact moments (the paper's
+#   clumps), so the rolling law is off in the grain material.
 # Walls: every wall is a thin Box (Ig2_Box_Sphere_ScGeom6D; half-thickness TH, far below any
 #   overlap; the box lies behind the dembc surface), wider than the periodic width in y
 #   (InsertionSortCollider.allowBiggerThanPeriod: no image shift in y, the walls are
@@ -72,6 +83,12 @@ KW_EVERY = max(1, int(os.environ.get('KW_EVERY', '1')))
 ROT_EVERY = max(1, int(os.environ.get('ROT_EVERY', '500')))
 TIMING = os.environ.get('TIMING', '0') == '1'
 CKPT_EVERY_S = float(os.environ.get('CKPT_EVERY_S', '600'))
+SNAP_DU = float(os.environ.get('SNAP_DU', SH.get('snapshot_du', 0.0)))
+#: the collider's Verlet distance, negative: a fraction of the smallest radius (YADE's
+#: convention).  Every pair within it is an interaction the loop visits each step; the
+#: clumps' small members made -0.5 give 8 interactions per contact (measured), so clumps
+#: default to a tighter one, at the price of more collider runs
+VERLET = float(os.environ.get('VERLET', '-0.15' if sp['model'] == 'clumps' else '-0.5'))
 #: the checkpoint's index file in OUT (it names the saved scene and arrays)
 CKPT_META = 'yade_checkpoint.json'
 if not 0 < UMAX <= SH['u_max'] + 1e-12:
@@ -93,11 +110,18 @@ DRY_DT = 1e-30
 U_TOL = 1e-12
 #: collinear saw-tooth segments: |cross| / length^2 below this are merged
 COLLINEAR_TOL = 1e-9
+#: grid cells per smallest member radius of YADE's clump mass integration (Clump::updateProperties)
+CLUMP_DISCRETIZATION = 8
 
 D, L, d50, h_g = sp['width'], sp['length'], sp['d50'], sp['h_g']
 s_mass = sp['mass_scale']
 rad = d['rad']
-N = len(rad)
+N = len(rad)                       # member spheres (= grains for spheres)
+CLUMPS = sp['model'] == 'clumps'
+BODY = np.asarray(d['body'], int)  # member -> grain
+NG = int(sp['n_grains'])
+#: YADE ids of the grains: the clumps N..N+NG-1, or the spheres themselves
+GRAINS = list(range(N, N + NG)) if CLUMPS else list(range(N))
 TH = TH_FRAC * float(rad.min())
 W = sp['walls']
 # ---- frame: all coordinates shifted so the domain lies inside the periodic cell
@@ -128,6 +152,7 @@ if RESUME:   # the simulation and the Python-side state of the last checkpoint
     WALL_OF.update({TOP: 'top', LEFT: 'left', RIGHT: 'right'})
     WALL_ID = {k: W[k]['id'] for k in W}
     assert isinstance(servo_runner, PyRunner) and isinstance(rot_runner, PyRunner)
+    CLUMP_FIT = CK.get('clump_fit', {})
     print('resumed from %s at u_x = %.4f mm (step %d)' % (CK['scene'], 1e3 * CK['u_x'], CK['iter']))
 else:
     # ---- materials
@@ -159,11 +184,48 @@ else:
     x, bv, bw, bm, bI = d['x'], d['bv'], d['bw'], d['bm'], d['bI']
     for k in range(N):
         b = utils.sphere(tuple(Vector3(*x[k]) + SHIFT), float(rad[k]), material=grain)
-        b.state.mass = float(bm[k]) * s_mass
-        b.state.inertia = Vector3(*bI[k]) * s_mass
-        b.state.vel = Vector3(*bv[k])
-        b.state.angVel = Vector3(*bw[k])
+        if not CLUMPS:   # a clump member's mass only places YADE's clump; set below
+            b.state.mass = float(bm[k]) * s_mass
+            b.state.inertia = Vector3(*bI[k]) * s_mass
+            b.state.vel = Vector3(*bv[k])
+            b.state.angVel = Vector3(*bw[k])
         O.bodies.append(b)
+
+    CLUMP_FIT = {}
+    if CLUMPS:
+        def rotmat(q):
+            """R of a unit quaternion (w, x, y, z), body frame to world."""
+            w, a, b_, c = q
+            return np.array([[1 - 2 * (b_ * b_ + c * c), 2 * (a * b_ - w * c), 2 * (a * c + w * b_)],
+                             [2 * (a * b_ + w * c), 1 - 2 * (a * a + c * c), 2 * (b_ * c - w * a)],
+                             [2 * (a * c - w * b_), 2 * (b_ * c + w * a), 1 - 2 * (a * a + b_ * b_)]])
+
+        members = [[] for _ in range(NG)]
+        for k in range(N):
+            members[BODY[k]].append(k)
+        com_off, offdiag = [], []
+        for g in range(NG):
+            cid = O.bodies.clump(members[g], CLUMP_DISCRETIZATION)
+            assert cid == GRAINS[g], 'clump ids follow the members'
+            st = O.bodies[cid].state
+            o = st.ori                               # minieigen: (x, y, z, w) coefficients
+            Ry = rotmat((o[3], o[0], o[1], o[2]))
+            Iw = rotmat(d['bq'][g]) @ np.diag(d['bI'][g]) @ rotmat(d['bq'][g]).T
+            Iy = Ry.T @ Iw @ Ry                      # dembc's inertia in YADE's clump frame
+            offdiag.append(float(np.abs(Iy - np.diag(np.diag(Iy))).max() / np.diag(Iy).max()))
+            com_off.append(float(np.linalg.norm(glob(st.pos) - d['bx'][g]) / rad[members[g]].max()))
+            st.mass = float(bm[g]) * s_mass
+            st.inertia = Vector3(*np.diag(Iy)) * s_mass
+            st.vel = Vector3(*bv[g])
+            st.angVel = Vector3(*bw[g])
+            for k in members[g]:                     # rigid-body velocity of the members
+                r = Vector3(*x[k]) + SHIFT - st.pos
+                O.bodies[k].state.vel = st.vel + st.angVel.cross(r)
+                O.bodies[k].state.angVel = st.angVel
+        CLUMP_FIT = {'centre_offset_max_rmax': max(com_off), 'centre_offset_median_rmax': float(np.median(com_off)),
+                     'inertia_offdiag_max': max(offdiag), 'discretization': CLUMP_DISCRETIZATION}
+        print('clumps: %d grains; YADE centre vs dembc: max %.3g, median %.3g member radii; '
+              'inertia off-diagonal in YADE frame max %.3g' % (NG, max(com_off), float(np.median(com_off)), max(offdiag)))
 
     # ---- walls
     YW = (2 * Y_MARGIN_WIDTHS + 1) * D
@@ -209,7 +271,7 @@ else:
     WALL_OF.update({TOP: 'top', LEFT: 'left', RIGHT: 'right'})
     WALL_ID = {k: W[k]['id'] for k in W}
 
-    collider = InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Box_Aabb()], verletDist=-0.5,
+    collider = InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Box_Aabb()], verletDist=VERLET,
                                      allowBiggerThanPeriod=True)
     iloop = InteractionLoop([Ig2_Sphere_Sphere_ScGeom6D(updateRotations=False), Ig2_Box_Sphere_ScGeom6D()],
                             [Ip2_CohFrictMat_CohFrictMat_CohFrictPhys()],
@@ -291,7 +353,7 @@ else:
         O.bodies[w].state.vel = Vector3(V, 0, 0)
     top0 = Vector3(O.bodies[TOP].state.pos)
     lat0 = {w: Vector3(O.bodies[w].state.pos) for w in (LEFT, RIGHT)}
-    X0 = np.array([glob(O.bodies[k].state.pos) for k in range(N)])
+    X0 = np.array([glob(O.bodies[k].state.pos) for k in GRAINS])
     KW = [0.0]
     first_step = {}
 # checkpoints are taken right after a history row, where these sums are empty
@@ -329,8 +391,8 @@ def servo():
 
 
 # rotation theta_y = integral of w_y dt, from orientation increments (world frame)
-STATES = [O.bodies[k].state for k in range(N)]
-THETA = CKA['theta'].copy() if RESUME else np.zeros((N, 3))
+STATES = [O.bodies[k].state for k in GRAINS]
+THETA = CKA['theta'].copy() if RESUME else np.zeros((NG, 3))
 
 
 def orientations():
@@ -378,8 +440,12 @@ def contacts_now():
 
 
 def grain_arrays():
-    X = np.array([glob(O.bodies[k].state.pos) for k in range(N)])
+    X = np.array([glob(O.bodies[k].state.pos) for k in GRAINS])
     return X, X - X0
+
+
+def member_positions():
+    return np.array([glob(O.bodies[k].state.pos) for k in range(N)])
 
 
 def row():
@@ -390,13 +456,13 @@ def row():
     Nt = ft[2]
     T = -(ft[0] + fl[0] + fr[0])
     P, Wc = contacts_now()
-    nc = np.zeros(N)
+    nc = np.zeros(NG)                # contacts per grain (a clump's members' summed)
     for p in P:
-        nc[p[0]] += 1
-        nc[p[1]] += 1
+        nc[BODY[p[0]]] += 1
+        nc[BODY[p[1]]] += 1
     for w in Wc:
-        nc[w[0]] += 1
-    X = np.array([O.bodies[k].state.pos[0] - SHIFT[0] for k in range(N)])
+        nc[BODY[w[0]]] += 1
+    X = np.array([O.bodies[k].state.pos[0] - SHIFT[0] for k in GRAINS])
     xl = O.bodies[LEFT].state.pos[0] + TH - SHIFT[0]    # the boxes lie behind the walls' faces
     xr = O.bodies[RIGHT].state.pos[0] - TH - SHIFT[0]
     zt = z_top()
@@ -405,7 +471,7 @@ def row():
             'phi_bottom_deg': math.degrees(math.atan2(fb[0], -fb[2])) if fb[2] < 0 else float('nan'),
             'T': T, 'N': Nt, 'N_bottom': -fb[2], 'T_bottom': fb[0],
             'eps_v': (zt - z_top0) / (z_top0 - 0.5 * h_g), 'sigma_n_err': (Nt - TARGET) / TARGET,
-            'coordination': float(nc.sum() / N), 'z_top': zt,
+            'coordination': float(nc.sum() / NG), 'z_top': zt,
             'leaked': int(np.sum((X < xl) | (X > xr))), 'pairs': len(P),
             'wall_contacts': len(Wc)}
 
@@ -420,8 +486,11 @@ def dump(path, k_sample):
                 for c in range(n_int + 5)]
     pi, pj, pf, pp, pn, pm, pu = cols(P, 2)
     wm, ww, wf, wp, wn, wmo, wu = cols(Wc, 2)
-    X[:, 1] = np.mod(X[:, 1], D)
-    np.savez(path, X=X, u=U, theta=THETA.copy(), rad=rad, body=np.arange(N),
+    wrap = np.mod(X[:, 1], D) - X[:, 1]
+    X[:, 1] += wrap
+    MX = member_positions()
+    MX[:, 1] += wrap[BODY]           # a member stays beside its grain
+    np.savez(path, X=X, u=U, theta=THETA.copy(), rad=rad, body=BODY, mx=MX,
              p_i=pi.ravel(), p_j=pj.ravel(), p_force=pf, p_point=pp, p_normal=pn, p_moment=pm,
              p_overlap=pu.ravel(), w_member=wm.ravel(), w_wall=ww.ravel(), w_force=wf,
              w_point=wp, w_normal=wn, w_moment=wmo, w_overlap=wu.ravel(), u_box=u_x(), x_mid=0.5 * L + (O.bodies[LEFT].state.pos[0] - lat0[LEFT][0]),
@@ -436,6 +505,7 @@ lo, hi = SH['residual']
 n_res = SH['residual_snapshots']
 res_every = (hi - lo) / max(n_res - 1, 1)
 samples = CK['samples'] if RESUME else 0
+snaps = CK.get('snaps', 0) if RESUME else 0
 rows = CK['rows'] if RESUME else []
 # wall and CPU seconds of the earlier legs of a resumed run are carried in the checkpoint
 t0 = time.time() - (CK['wall_s'] if RESUME else 0.0)
@@ -474,7 +544,7 @@ def checkpoint():
             'top': TOP, 'left': LEFT, 'right': RIGHT, 'contacts_start': n_real,
             'histories_matched': matched, 'top0': list(top0), 'lat0': [list(lat0[LEFT]), list(lat0[RIGHT])],
             'kw': KW[0], 'first_step': first_step, 'step0': STEP0, 'time0': TIME0,
-            'samples': samples, 'rows': rows, 'legs': LEGS, 'wall_s': time.time() - t0, 'cpu_s': time.process_time() - c0}
+            'samples': samples, 'snaps': snaps, 'clump_fit': CLUMP_FIT, 'rows': rows, 'legs': LEGS, 'wall_s': time.time() - t0, 'cpu_s': time.process_time() - c0}
 
     def w(tmp):
         with open(tmp, 'w') as fh:
@@ -505,6 +575,12 @@ while True:
     if lo - U_TOL <= u and u >= lo + samples * res_every - U_TOL and samples < n_res:
         dump(os.path.join(OUT, 'yade_state_%02d.npz' % samples), samples)
         samples += 1
+    if SNAP_DU > 0 and u >= (snaps + 1) * SNAP_DU - U_TOL:
+        accumulate_rotation()
+        Xs, Us = grain_arrays()
+        np.savez(os.path.join(OUT, 'yade_snap_%03d.npz' % snaps), X=Xs, u=Us, theta=THETA.copy(),
+                 u_box=u, x_mid=0.5 * L + (O.bodies[LEFT].state.pos[0] - lat0[LEFT][0]), step=O.iter - STEP0)
+        snaps += 1
     if CKPT_EVERY_S > 0 and time.time() - t_ckpt >= CKPT_EVERY_S:
         checkpoint()
         t_ckpt = time.time()
@@ -523,6 +599,7 @@ info = {'dir': os.path.abspath(DIR), 'u_max': UMAX, 'steps': O.iter - STEP0, 'wa
         'cpu_s': cpu, 'steps_per_s': (O.iter - STEP0) / wall, 'steps_per_cpu_s': (O.iter - STEP0) / cpu,
         'engine_s': engine_s, 'spheres': N, 'threads': O.numThreads,
         'history': HISTORY, 'kw_every': KW_EVERY, 'rot_every': ROT_EVERY,
+        'model': sp['model'], 'grains': NG, 'clump_fit': CLUMP_FIT, 'snapshots': snaps,
         'box_half_thickness': TH, 'bottom_boxes': len(BOTTOM), 'residual_samples': samples,
         'contacts_start': n_real, 'contacts_start_dembc': sp['contacts'], 'histories_matched': matched,
         'legs': LEGS, 'first_step_wall_force': first_step, 'dembc_last_prep_wall_force': sp['wall_force']}
