@@ -34,7 +34,8 @@
 #   2^20 Sobol points); its mass, principal inertia, velocity and spin are then set to
 #   dembc's (the inertia tensor rotated into YADE's frame; yade_run.json records how far
 #   YADE's centre and frame lie from dembc's).  NewtonIntegrator rotates clumps with its
-#   exact aspherical scheme, as dembc's integrate_bodies; no contact moments (the paper's
+#   exact aspherical scheme from the angular momentum (set from dembc's spin), as dembc's
+#   integrate_bodies; no contact moments (the paper's
 #   clumps), so the rolling law is off in the grain material.
 # Walls: every wall is a thin Box (Ig2_Box_Sphere_ScGeom6D; half-thickness TH, far below any
 #   overlap; the box lies behind the dembc surface), wider than the periodic width in y
@@ -218,6 +219,9 @@ else:
             st.inertia = Vector3(*np.diag(Iy)) * s_mass
             st.vel = Vector3(*bv[g])
             st.angVel = Vector3(*bw[g])
+            # NewtonIntegrator rotates an aspherical clump from its angular momentum, not
+            # from angVel: without this the grains start the shear without their spin
+            st.angMom = Vector3(*(Ry @ (np.diag(Iy) * s_mass * (Ry.T @ bw[g]))))
             for k in members[g]:                     # rigid-body velocity of the members
                 r = Vector3(*x[k]) + SHIFT - st.pos
                 O.bodies[k].state.vel = st.vel + st.angVel.cross(r)
@@ -575,7 +579,7 @@ while True:
     if lo - U_TOL <= u and u >= lo + samples * res_every - U_TOL and samples < n_res:
         dump(os.path.join(OUT, 'yade_state_%02d.npz' % samples), samples)
         samples += 1
-    if SNAP_DU > 0 and u >= (snaps + 1) * SNAP_DU - U_TOL:
+    if SNAP_DU > 0 and u >= snaps * SNAP_DU - U_TOL:   # dembc's rule: snapshot k at its particles_k
         accumulate_rotation()
         Xs, Us = grain_arrays()
         np.savez(os.path.join(OUT, 'yade_snap_%03d.npz' % snaps), X=Xs, u=Us, theta=THETA.copy(),
