@@ -86,9 +86,9 @@ TIMING = os.environ.get('TIMING', '0') == '1'
 CKPT_EVERY_S = float(os.environ.get('CKPT_EVERY_S', '600'))
 SNAP_DU = float(os.environ.get('SNAP_DU', SH.get('snapshot_du', 0.0)))
 #: the collider's Verlet distance, negative: a fraction of the smallest radius (YADE's
-#: convention).  Every pair within it is an interaction the loop visits each step; the
-#: clumps' small members made -0.5 give 8 interactions per contact (measured), so clumps
-#: default to a tighter one, at the price of more collider runs
+#: convention).  Every pair within it is an interaction the loop visits each step: on the
+#: quick box's clumps (R_n 0.5) -0.5 gave 117 592 interactions for 14 810 contacts and 22
+#: steps/s, -0.15 66 236 and 24 steps/s, -0.05 55 697 and 25 steps/s (957 steps, one core)
 VERLET = float(os.environ.get('VERLET', '-0.15' if sp['model'] == 'clumps' else '-0.5'))
 #: the checkpoint's index file in OUT (it names the saved scene and arrays)
 CKPT_META = 'yade_checkpoint.json'
