@@ -13,7 +13,7 @@
 # TIMING (1: seconds per engine in yade_run.json, to split C++ from Python), CKPT_EVERY_S
 # (seconds of wall time between checkpoints, 600; 0: none), SNAP_DU [m] (u_x between light
 # snapshots yade_snap_KKK.npz of the grains' centres, displacements and rotations, for A(u_x);
-# default the run's snapshot_du, 0: none).  A run stopped for any reason
+# default the run's snapshot_du, 0: none; a resumed run keeps the spacing it started with).  A run stopped for any reason
 # resumes from its last checkpoint when started again with the same DIR and OUT
 # (yade_checkpoint.json names the saved simulation, written last and atomically).
 #
@@ -154,6 +154,7 @@ if RESUME:   # the simulation and the Python-side state of the last checkpoint
     WALL_ID = {k: W[k]['id'] for k in W}
     assert isinstance(servo_runner, PyRunner) and isinstance(rot_runner, PyRunner)
     CLUMP_FIT = CK.get('clump_fit', {})
+    SNAP_DU = CK.get('snap_du', SNAP_DU)   # the spacing the run started with
     print('resumed from %s at u_x = %.4f mm (step %d)' % (CK['scene'], 1e3 * CK['u_x'], CK['iter']))
 else:
     # ---- materials
@@ -548,7 +549,7 @@ def checkpoint():
             'top': TOP, 'left': LEFT, 'right': RIGHT, 'contacts_start': n_real,
             'histories_matched': matched, 'top0': list(top0), 'lat0': [list(lat0[LEFT]), list(lat0[RIGHT])],
             'kw': KW[0], 'first_step': first_step, 'step0': STEP0, 'time0': TIME0,
-            'samples': samples, 'snaps': snaps, 'clump_fit': CLUMP_FIT, 'rows': rows, 'legs': LEGS, 'wall_s': time.time() - t0, 'cpu_s': time.process_time() - c0}
+            'samples': samples, 'snaps': snaps, 'snap_du': SNAP_DU, 'clump_fit': CLUMP_FIT, 'rows': rows, 'legs': LEGS, 'wall_s': time.time() - t0, 'cpu_s': time.process_time() - c0}
 
     def w(tmp):
         with open(tmp, 'w') as fh:
