@@ -38,6 +38,11 @@ import numpy as np
 from bridge import reference as ref
 from dem import wall_measures as wm
 
+#: snapshots of both codes within this u_x [m] are taken for the same state (history rows are
+#: 50 um apart in the quick box; a run's last chunk ends a few nm off the row spacing)
+SAME_U = 1e-6
+
+
 def _lowest_layer(X, hg: float, d50: float, L: float):
     """The grains of the lowest layer: centre below h_g + d50, in the middle half of the box."""
     return (X[:, 2] < hg + d50) & (np.abs(X[:, 0] - 0.5 * L) < 0.25 * L)
@@ -177,12 +182,14 @@ def print_history(runs, yade: str | None = None) -> int:
             if not y:
                 print(f"\n{folder}: no yade_snap_*.npz (run yshear.py on the exported specimen)")
                 continue
-            dem = {round(r["u_x"], 9): r for r in h["rows"]}
+            def dem_at(u):   # dembc's snapshot at the same u_x (a run's last chunk may be longer)
+                near = [r for r in h["rows"] if abs(r["u_x"] - u) < SAME_U]
+                return near[-1] if near else None
             print(f"\nYADE on the same specimen ({folder}; accumulated reading):\n")
             print("| u_x [mm] | layer grains | B | A accumulated | theta_y YADE/dembc, layer: slope, r |")
             print("|---|---|---|---|---|")
             for r in y:
-                d = dem.get(round(r["u_x"], 9))
+                d = dem_at(r["u_x"])
                 m = ("–" if d is None or len(d["theta"]) != len(r["theta"]) else
                      "%.3f, %.3f" % grain_match(d["theta"], r["theta"], d["layer"]))
                 print(f"| {r['u_x'] * 1e3:.2f} | {r['grains']} | {r['B']:.3f} | {r['A']:.3f} | {m} |")
