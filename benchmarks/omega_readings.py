@@ -11,9 +11,10 @@ how many grains turned past pi and how much of the gap is their tumbling.
     python benchmarks/omega_readings.py --history RUN [RUN ...]
 
 A(u_x) of the same lowest layer at every particles_*.vtu snapshot, accumulated against
-rotvec, for clumps runs: each clump's rotation is recovered from its member centres (Kabsch,
-the body-frame levers ``M.pb`` and ``extra.q0`` of residual_00.npz), checked against the
-stored orientations of the last residual state.  The paper's A "was almost the same during
+rotvec, for clumps runs, finished or still running: each clump's rotation is recovered from
+its member centres (Kabsch, with the body-frame levers ``M.pb`` and the start orientations
+``B.q`` of specimen.npz, or ``extra.q0`` of residual_00.npz), checked against the stored
+orientations of the last residual state of a finished run.  The paper's A "was almost the same during
 shearing" (P section 4.2, Fig. 16): a reading whose A drifts with u_x is not the paper's.
 
     python benchmarks/omega_readings.py --history --yade [DIR] RUN [RUN ...]
@@ -94,23 +95,38 @@ def _snapshots(run: str) -> list[tuple[float, str]]:
                 re.findall(r'timestep="([^"]+)"[^>]*file="([^"]+)"', fh.read())]
 
 
+def _start_frames(run: str):
+    """(levers M.pb, member grains M.body, orientations q0) at the start of shearing: from
+    specimen.npz (the state the shear starts from), else from residual_00.npz (its
+    ``extra.q0``); None if neither holds them."""
+    spec = os.path.join(run, "specimen.npz")
+    if os.path.isfile(spec):
+        z = np.load(spec)
+        if {"M.pb", "M.body", "B.q"} <= set(z.files):
+            return z["M.pb"], z["M.body"], z["B.q"]
+    f0 = os.path.join(run, "residual_00.npz")
+    if os.path.isfile(f0):
+        z = np.load(f0)
+        if {"M.pb", "M.body", "extra.q0"} <= set(z.files):
+            return z["M.pb"], z["M.body"], z["extra.q0"]
+    return None
+
+
 def history(run: str, cfg: dict) -> dict | None:
     """A(u_x) of the lowest grain layer (as :func:`layer_readings`) at every snapshot of a
-    clumps run in the accumulated and rotvec readings, or None (spheres, or no q0).
-    ``check``: max |R - R(q)| of the recovered rotations against the last residual state."""
+    clumps run in the accumulated and rotvec readings, or None (spheres, or no start
+    orientations).  Works on a run still in progress.  ``check``: max |R - R(q)| of the
+    recovered rotations against the last residual state (None before the first)."""
     import meshio
     from scipy.spatial.transform import Rotation
 
     from dem import quat
 
-    f0 = os.path.join(run, "residual_00.npz")
-    if cfg["model"] != "clumps" or not os.path.isfile(f0):
-        return None
-    r0 = np.load(f0)
-    if "extra.q0" not in r0.files:
+    start = _start_frames(run) if cfg["model"] == "clumps" else None
+    if start is None:
         return None
     d50, hg, L, D = cfg["d50"], cfg["Rn"] * cfg["d50"], cfg["length"], cfg["width"]
-    pb, body, q0 = r0["M.pb"], r0["M.body"], r0["extra.q0"]
+    pb, body, q0 = start
     k = np.bincount(body)
     if not np.all(k == k[0]) or np.any(np.diff(body) < 0):
         raise ValueError(f"{run}: clumps of unequal member counts are not supported")
@@ -135,8 +151,10 @@ def history(run: str, cfg: dict) -> dict | None:
                      "A": {"accumulated": float(theta[sel].mean() * d50 / u[sel].mean()),
                            "rotvec": float(net[sel].mean() * d50 / u[sel].mean())},
                      "theta": theta, "layer": sel})
-    last = sorted(glob.glob(os.path.join(run, "residual_*.npz")))[-1]
-    check = float(np.abs(R - quat.rotmat(np.load(last)["B.q"])).max())
+    # a finished run's last snapshot is its last residual state; a running one's may not be
+    res = sorted(glob.glob(os.path.join(run, "residual_*.npz")))
+    done = os.path.isfile(os.path.join(run, "stats.json"))
+    check = float(np.abs(R - quat.rotmat(np.load(res[-1])["B.q"])).max()) if res and done else None
     return {"rows": rows, "check": check}
 
 
@@ -161,16 +179,27 @@ def grain_match(theta_dem, theta_yade, sel) -> tuple[float, float]:
     return float(a @ b / (a @ a)), float(np.corrcoef(a, b)[0, 1])
 
 
+def _run_config(run: str) -> dict:
+    """The resolved configuration of a finished run (stats.json) or of one in progress
+    (config.json)."""
+    st = os.path.join(run, "stats.json")
+    if os.path.isfile(st):
+        return json.load(open(st))["config"]["resolved"]
+    return json.load(open(os.path.join(run, "config.json")))["config"]
+
+
 def print_history(runs, yade: str | None = None) -> int:
     for run in runs:
-        cfg = json.load(open(os.path.join(run, "stats.json")))["config"]["resolved"]
+        cfg = _run_config(run)
         h = history(run, cfg)
         if h is None:
-            print(f"{run}: no rotation history (a clumps run with residual_00.npz holding q0 "
-                  "is needed; the snapshots do not hold spheres' orientations)")
+            print(f"{run}: no rotation history (a clumps run with specimen.npz or residual_00.npz "
+                  "holding the start orientations is needed; the snapshots do not hold spheres' "
+                  "orientations)")
             continue
-        print(f"{os.path.basename(os.path.normpath(run))} (R_n {cfg['Rn']:g}): recovered "
-              f"rotations against the last residual state's q: max |dR| = {h['check']:.1e}")
+        check = ("run in progress, not checked" if h["check"] is None else
+                 f"recovered rotations against the last residual state's q: max |dR| = {h['check']:.1e}")
+        print(f"{os.path.basename(os.path.normpath(run))} (R_n {cfg['Rn']:g}): {check}")
         print("| u_x [mm] | layer grains | B | A accumulated | A rotvec |")
         print("|---|---|---|---|---|")
         for r in h["rows"]:
@@ -212,10 +241,14 @@ def main(argv=None) -> int:
         print(f"omega_readings: --yade {a.yade} names one YADE folder, for one RUN "
               f"({len(a.runs)} given); nothing printed", file=sys.stderr)
         return 2
-    missing = [r for r in a.runs if not os.path.isfile(os.path.join(r, "stats.json"))]
+    # --history reads the snapshots, so a run in progress will do (its config.json)
+    need = ("stats.json", "config.json") if a.history else ("stats.json",)
+    missing = [r for r in a.runs if not any(os.path.isfile(os.path.join(r, n)) for n in need)]
     if missing:
-        print(f"omega_readings: no stats.json in {', '.join(missing)} (finished dembc shear "
-              "run folders are needed); nothing printed", file=sys.stderr)
+        what = ("dembc shear run folders, finished or in progress" if a.history else
+                "finished dembc shear run folders")
+        print(f"omega_readings: no {' or '.join(need)} in {', '.join(missing)} ({what} are "
+              "needed); nothing printed", file=sys.stderr)
         return 2
     if a.history:
         return print_history(a.runs, yade=a.yade)

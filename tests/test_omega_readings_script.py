@@ -5,6 +5,7 @@ import json
 import math
 
 import numpy as np
+import pytest
 
 from script_loader import load_script
 
@@ -104,6 +105,7 @@ def test_history_recovers_the_rotations_and_reads_both_readings(tmp_path):
     thetas = np.array([[0.2, 0.4, 0.1, 0.3], [1.0, 2.0, 0.5, 4.0]])
     u = np.array([[1e-3, 1e-3, 2e-3, 2e-3], [2e-3, 2e-3, 3e-3, 3e-3]])
     run, cfg = _clumps_history_run(tmp_path, thetas, u)
+    (run / "stats.json").write_text(json.dumps({"config": {"resolved": cfg}, "results": {}}))
     h = bench.history(str(run), cfg)
     assert h["check"] < 1e-12                      # rotations from the member centres
     d50 = cfg["d50"]
@@ -150,3 +152,27 @@ def test_yade_history_reads_the_layer_and_matches_the_grains_one_by_one(tmp_path
     assert "1.500, 1.000" in capsys.readouterr().out
     assert bench.main(["--yade", str(yade), str(run)]) == 2      # --yade needs --history
     assert bench.main(["--history", "--yade", str(yade), str(run), str(run)]) == 2
+
+
+def test_history_of_a_run_in_progress_takes_the_start_frames_from_the_specimen(tmp_path, capsys):
+    """A running clumps run has config.json and specimen.npz (levers, q0) but no residual
+    state nor stats.json yet: the same A(u_x), no check, and the script prints it."""
+    bench = load_script("benchmarks", "omega_readings")
+    thetas = np.array([[0.2, 0.4, 0.1, 0.3], [1.0, 2.0, 0.5, 4.0]])
+    u = np.array([[1e-3, 1e-3, 2e-3, 2e-3], [2e-3, 2e-3, 3e-3, 3e-3]])
+    run, cfg = _clumps_history_run(tmp_path, thetas, u)
+    (run / "stats.json").write_text(json.dumps({"config": {"resolved": cfg}, "results": {}}))
+    done = bench.history(str(run), cfg)
+    r0 = np.load(run / "residual_00.npz")
+    np.savez(run / "specimen.npz", **{"M.pb": r0["M.pb"], "M.body": r0["M.body"],
+                                      "B.q": r0["extra.q0"]})
+    for f in ("residual_00.npz", "residual_01.npz", "stats.json"):
+        (run / f).unlink()
+    (run / "config.json").write_text(json.dumps({"config": cfg}))
+    h = bench.history(str(run), cfg)
+    assert h["check"] is None
+    for a, b in zip(h["rows"], done["rows"]):
+        assert a["A"] == pytest.approx(b["A"], rel=1e-12) and a["B"] == b["B"]
+    assert bench.main(["--history", str(run)]) == 0
+    assert "run in progress, not checked" in capsys.readouterr().out
+    assert bench.main([str(run)]) == 2            # the cell readings need a finished run
