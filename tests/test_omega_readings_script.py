@@ -58,6 +58,17 @@ def test_a_folder_without_stats_is_refused_with_nothing_printed(tmp_path, capsys
     assert "| 0.200 |" in capsys.readouterr().out  # Table 3, clumps at R_n 0.5
 
 
+#: the four clumps' rotations about y [rad] and x-displacements [m] at the two snapshots of
+#: :func:`_clumps_history_run` (u_x = 1 and 2 mm); one grain turns past pi
+THETAS = np.array([[0.2, 0.4, 0.1, 0.3], [1.0, 2.0, 0.5, 4.0]])
+U = np.array([[1e-3, 1e-3, 2e-3, 2e-3], [2e-3, 2e-3, 3e-3, 3e-3]])
+
+
+def _finish(run, cfg):
+    """The stats.json that marks a run finished (its resolved configuration)."""
+    (run / "stats.json").write_text(json.dumps({"config": {"resolved": cfg}, "results": {}}))
+
+
 def _clumps_history_run(tmp_path, thetas, u):
     """Four 4-member clumps of random shape and random orientation q0 at the start of
     shearing, turned about the global y by theta[k][g] at snapshot k (u_x = k mm); one
@@ -102,10 +113,9 @@ def test_history_recovers_the_rotations_and_reads_both_readings(tmp_path):
     """A(u_x) of the recovered rotations: accumulated = mean theta d50/u; rotvec wraps the
     4 rad grain to 4 - 2 pi; the recovered rotations equal the stored last q to round-off."""
     bench = load_script("benchmarks", "omega_readings")
-    thetas = np.array([[0.2, 0.4, 0.1, 0.3], [1.0, 2.0, 0.5, 4.0]])
-    u = np.array([[1e-3, 1e-3, 2e-3, 2e-3], [2e-3, 2e-3, 3e-3, 3e-3]])
+    thetas, u = THETAS, U
     run, cfg = _clumps_history_run(tmp_path, thetas, u)
-    (run / "stats.json").write_text(json.dumps({"config": {"resolved": cfg}, "results": {}}))
+    _finish(run, cfg)
     h = bench.history(str(run), cfg)
     assert h["check"] < 1e-12                      # rotations from the member centres
     d50 = cfg["d50"]
@@ -123,8 +133,7 @@ def test_yade_history_reads_the_layer_and_matches_the_grains_one_by_one(tmp_path
     """YADE snapshots (yshear.py's yade_snap_*.npz) read with the same lowest layer; where
     YADE's grains turned 1.5x dembc's, the grain-by-grain slope reads 1.5 with r = 1."""
     bench = load_script("benchmarks", "omega_readings")
-    thetas = np.array([[0.2, 0.4, 0.1, 0.3], [1.0, 2.0, 0.5, 4.0]])
-    u = np.array([[1e-3, 1e-3, 2e-3, 2e-3], [2e-3, 2e-3, 3e-3, 3e-3]])
+    thetas, u = THETAS, U
     run, cfg = _clumps_history_run(tmp_path, thetas, u)
     h = bench.history(str(run), cfg)
     yade = tmp_path / "yade"
@@ -147,7 +156,7 @@ def test_yade_history_reads_the_layer_and_matches_the_grains_one_by_one(tmp_path
         slope, corr = bench.grain_match(d["theta"], r["theta"], d["layer"])
         assert math.isclose(slope, 1.5, rel_tol=1e-12) and math.isclose(corr, 1.0, rel_tol=1e-12)
     # the script needs a stats.json for the run's configuration
-    (run / "stats.json").write_text(json.dumps({"config": {"resolved": cfg}, "results": {}}))
+    _finish(run, cfg)
     assert bench.main(["--history", "--yade", str(yade), str(run)]) == 0
     assert "1.500, 1.000" in capsys.readouterr().out
     assert bench.main(["--yade", str(yade), str(run)]) == 2      # --yade needs --history
@@ -158,10 +167,9 @@ def test_history_of_a_run_in_progress_takes_the_start_frames_from_the_specimen(t
     """A running clumps run has config.json and specimen.npz (levers, q0) but no residual
     state nor stats.json yet: the same A(u_x), no check, and the script prints it."""
     bench = load_script("benchmarks", "omega_readings")
-    thetas = np.array([[0.2, 0.4, 0.1, 0.3], [1.0, 2.0, 0.5, 4.0]])
-    u = np.array([[1e-3, 1e-3, 2e-3, 2e-3], [2e-3, 2e-3, 3e-3, 3e-3]])
+    thetas, u = THETAS, U
     run, cfg = _clumps_history_run(tmp_path, thetas, u)
-    (run / "stats.json").write_text(json.dumps({"config": {"resolved": cfg}, "results": {}}))
+    _finish(run, cfg)
     done = bench.history(str(run), cfg)
     r0 = np.load(run / "residual_00.npz")
     np.savez(run / "specimen.npz", **{"M.pb": r0["M.pb"], "M.body": r0["M.body"],
